@@ -1,0 +1,110 @@
+"""The bus protocol every back end implements (dynamixel, feetech, sim, record), and its typed errors.
+
+Positions at this layer are raw servo ticks (ints); the figure definition converts angles <-> ticks.
+Every call has a timeout; failures raise a BusError subclass, never a silent success or a stale value.
+"""
+
+from __future__ import annotations
+
+from abc import ABC, abstractmethod
+from collections.abc import Iterable, Mapping, Sequence
+from dataclasses import dataclass, field
+
+
+class BusError(Exception):
+    """Base of all bus failures."""
+
+
+class BusTimeout(BusError):
+    """A servo did not answer within the timeout."""
+
+
+class CorruptReply(BusError):
+    """A reply had a bad checksum/CRC, wrong length, wrong id or an unparseable header."""
+
+
+class PortLost(BusError):
+    """The serial port vanished or was closed under us."""
+
+
+class PortBusy(BusError):
+    """The port is opened exclusively by another process."""
+
+
+class HardwareError(BusError):
+    """A servo reports a hardware fault (overheat, overload, voltage, ...)."""
+
+    def __init__(self, servo_id: int, bits: int, decoded: Sequence[str]) -> None:
+        self.servo_id = servo_id
+        self.bits = bits
+        self.decoded = tuple(decoded)
+        super().__init__(f"servo {servo_id}: hardware error 0x{bits:02x} ({', '.join(decoded) or 'unknown'})")
+
+
+@dataclass(frozen=True)
+class ServoInfo:
+    """What a ping or scan finds."""
+
+    id: int
+    model: int
+    model_name: str = ""
+    firmware: int | None = None
+
+
+@dataclass(frozen=True)
+class ServoState:
+    """One servo's reading; time is time.monotonic() when the reply arrived."""
+
+    id: int
+    position: int
+    temperature: float | None = None
+    load: float | None = None          # fraction of max torque, signed (-1..1)
+    voltage: float | None = None       # volts
+    hardware_error: int = 0
+    hardware_error_names: tuple[str, ...] = field(default_factory=tuple)
+    time: float = 0.0
+
+
+class Bus(ABC):
+    """A servo bus. Use as a context manager: `with bus: ...` opens and closes it."""
+
+    kind: str = "abstract"
+
+    @abstractmethod
+    def open(self) -> None: ...
+
+    @abstractmethod
+    def close(self) -> None: ...
+
+    @abstractmethod
+    def ping(self, servo_id: int) -> ServoInfo:
+        """Raise BusTimeout when nobody answers."""
+
+    @abstractmethod
+    def scan(self, ids: Iterable[int]) -> list[ServoInfo]:
+        """Ping each id; return those that answered, in id order."""
+
+    @abstractmethod
+    def set_torque(self, ids: Iterable[int], enabled: bool) -> None: ...
+
+    @abstractmethod
+    def write_goals(self, goals: Mapping[int, int]) -> None:
+        """All goal positions (ticks) in one sync write."""
+
+    @abstractmethod
+    def read_state(self, ids: Sequence[int]) -> dict[int, ServoState]:
+        """Present position, temperature, load, voltage and hardware error for each id."""
+
+    @abstractmethod
+    def set_profile(self, ids: Iterable[int], velocity: int, acceleration: int) -> None:
+        """Servo-side motion profile in raw register units (0 = unlimited where the servo allows it)."""
+
+    def reboot(self, servo_id: int) -> None:
+        raise NotImplementedError(f"{self.kind} servos cannot be rebooted over the bus")
+
+    def __enter__(self) -> "Bus":
+        self.open()
+        return self
+
+    def __exit__(self, *exc: object) -> None:
+        self.close()

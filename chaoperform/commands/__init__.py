@@ -1,0 +1,1 @@
+"""CLI subcommands: each module defines NAME, HELP, configure(parser) and run(args) -> int."""
