@@ -1,0 +1,101 @@
+"""Fixed-step RK4 sampling of a chaotic trajectory: transient removal, then one point every skip+1 steps.
+
+Two kernels evaluate the same RK4 expression in the same order: a scalar one for a single trajectory
+(pure-Python floats: ~3.5 µs a step, ten times faster than NumPy on three numbers) and an ensemble one
+for a ``(d, E)`` array of E trajectories. IEEE arithmetic makes them bit-identical (tested), so the
+generators of a partition and a variation from the same start agree exactly.
+"""
+
+from __future__ import annotations
+
+import math
+from collections.abc import Mapping, Sequence
+from dataclasses import dataclass, field
+
+import numpy as np
+
+from chaoperform.chaos.systems.base import System, VectorField
+from chaoperform.errors import InputError
+
+State = list[float] | np.ndarray  # list: one trajectory; ndarray (d, E): an ensemble
+
+
+def _scalar_steps(f: VectorField, x: list[float], p: Mapping[str, float], h: float, n: int) -> list[float]:
+    h2, h6 = 0.5 * h, h / 6.0
+    for _ in range(n):
+        k1 = f(x, p)
+        k2 = f([a + h2 * b for a, b in zip(x, k1)], p)
+        k3 = f([a + h2 * b for a, b in zip(x, k2)], p)
+        k4 = f([a + h * b for a, b in zip(x, k3)], p)
+        x = [a + h6 * (b + 2.0 * (c + d) + e) for a, b, c, d, e in zip(x, k1, k2, k3, k4)]
+    return x
+
+
+def _ensemble_steps(f: VectorField, x: np.ndarray, p: Mapping[str, float], h: float, n: int) -> np.ndarray:
+    h2, h6 = 0.5 * h, h / 6.0
+    for _ in range(n):
+        k1 = np.array(f(x, p))
+        k2 = np.array(f(x + h2 * k1, p))
+        k3 = np.array(f(x + h2 * k2, p))
+        k4 = np.array(f(x + h * k3, p))
+        x = x + h6 * (k1 + 2.0 * (k2 + k3) + k4)
+    return x
+
+
+@dataclass(frozen=True)
+class Sampling:
+    """How a trajectory of ``system`` is sampled: step ``h``, ``transient`` steps dropped, ``skip`` steps between points."""
+
+    system: System
+    params: Mapping[str, float] = field(default_factory=dict)
+    h: float = 0.01
+    transient: int = 1000
+    skip: int = 8
+
+    def __post_init__(self) -> None:
+        if not (math.isfinite(self.h) and self.h > 0):
+            raise InputError("--step", None, f"the RK4 step must be a positive number, got {self.h}")
+        if self.transient < 0:
+            raise InputError("--transient", None, f"the transient must be >= 0 steps, got {self.transient}")
+        if self.skip < 0:
+            raise InputError("--skip", None, f"skip must be >= 0 steps, got {self.skip}")
+        object.__setattr__(self, "params", self.system.with_params(self.params))
+
+    @property
+    def stride(self) -> int:
+        """RK4 steps between consecutive sampled points (skip + 1)."""
+        return self.skip + 1
+
+    def start(self, x: Sequence[float] | np.ndarray) -> State:
+        """State after the transient from ``x``: shape (d,) gives one trajectory, (E, d) an ensemble."""
+        arr = np.asarray(x, dtype=float)
+        d = self.system.dimension
+        if arr.shape[-1:] != (d,) or arr.ndim > 2 or not np.isfinite(arr).all():
+            raise InputError("x0", None, f"initial conditions for {self.system.name!r} must be finite, "
+                             f"shape ({d},) or (E, {d}); got shape {arr.shape}")
+        return self.advance(arr.tolist() if arr.ndim == 1 else arr.T.copy(), self.transient)
+
+    def advance(self, state: State, steps: int) -> State:
+        """``steps`` RK4 steps from ``state``."""
+        if isinstance(state, np.ndarray):
+            return _ensemble_steps(self.system.field, state, self.params, self.h, steps)
+        return _scalar_steps(self.system.field, state, self.params, self.h, steps)
+
+    def points(self, state: State, n: int) -> tuple[np.ndarray, State]:
+        """The next ``n`` sampled points after ``state``: (n, d) or (n, E, d); and the state at the last one."""
+        rows = []
+        for _ in range(n):
+            state = self.advance(state, self.stride)
+            rows.append(state.T.copy() if isinstance(state, np.ndarray) else state)
+        d = self.system.dimension
+        shape = (n, d) if not isinstance(state, np.ndarray) else (n, state.shape[1], d)
+        out = np.array(rows, dtype=float).reshape(shape)
+        if not np.isfinite(out).all():
+            raise InputError("--system", None, f"the {self.system.name} trajectory diverged to infinity; "
+                             "use a smaller --step or other parameters")
+        return out, state
+
+    def to_json(self) -> dict:
+        """The sampling parameters as they appear in a variation record."""
+        return {"system": self.system.name, "system_params": dict(self.params), "step": self.h,
+                "transient": self.transient, "skip": self.skip}

@@ -1,0 +1,87 @@
+"""Variation amount in musical terms: the largest Lyapunov exponent and ``--faithful-for K``.
+
+A displacement eps of x0 along its first coordinate grows by a factor exp(G) through the transient
+(G is measured: near x0 the flow is not yet chaotic), then like exp(λ t) on the attractor. The
+variation leaves the original's itinerary when the displacement reaches the size r of a cell, so it
+follows the original for K keyframes (each (m+1)·h time units) when
+
+    eps = r · exp(-G - λ · K · (m+1) · h),
+
+with r half the median distance from a generator to its nearest neighbour.
+"""
+
+from __future__ import annotations
+
+import math
+
+import numpy as np
+
+from chaoperform.chaos.integrate import Sampling
+from chaoperform.chaos.partition import AttractorPartition
+from chaoperform.errors import InputError
+
+SMALLEST_EPS = 1e-13  # relative to |x0[0]|: below this the displaced start rounds to nearly x0
+
+_CACHE: dict[tuple, float] = {}
+
+
+def largest_lyapunov(sampling: Sampling, duration: float = 400.0, renormalise_every: int = 10,
+                     d0: float = 1e-8) -> float:
+    """Benettin's estimate of the largest Lyapunov exponent (1/time unit) at the sampling's step h.
+
+    Two trajectories d0 apart are integrated from the system's x0 after the transient; every
+    ``renormalise_every`` steps their separation is logged and rescaled back to d0.
+    """
+    key = (sampling.system.name, id(sampling.system.field), tuple(sorted(sampling.params.items())),
+           sampling.h, sampling.transient, duration, renormalise_every, d0)
+    if key not in _CACHE:
+        x = sampling.start(np.array(sampling.system.x0))
+        rounds = max(1, round(duration / (sampling.h * renormalise_every)))
+        direction = np.ones(len(x)) / math.sqrt(len(x))
+        growth = log_growth(sampling, x, direction, rounds * renormalise_every, renormalise_every, d0)
+        _CACHE[key] = growth / (rounds * renormalise_every * sampling.h)
+    return _CACHE[key]
+
+
+def log_growth(sampling: Sampling, x: list[float], direction: np.ndarray, steps: int,
+               renormalise_every: int = 10, d0: float = 1e-8) -> float:
+    """ln of the factor by which a small displacement of ``x`` along ``direction`` grows in ``steps`` steps."""
+    y = (np.array(x) + d0 * direction).tolist()
+    total = 0.0
+    while steps > 0:
+        k = min(renormalise_every, steps)
+        x, y = sampling.advance(x, k), sampling.advance(y, k)
+        gap = math.dist(x, y)
+        total += math.log(gap / d0)
+        y = [a + (b - a) * d0 / gap for a, b in zip(x, y)]
+        steps -= k
+    return total
+
+
+def cell_scale(partition: AttractorPartition) -> float:
+    """Half the median nearest-neighbour distance between generators: how far a point may stray."""
+    distances, _ = partition.tree.query(partition.generators, k=2)
+    return 0.5 * float(np.median(distances[:, 1]))
+
+
+def faithful_for(partition: AttractorPartition, keyframes: float) -> float:
+    """The perturbation eps along x0's first coordinate that tracks the original for about ``keyframes``."""
+    sampling = partition.sampling
+    lam = largest_lyapunov(sampling)
+    if lam <= 0:
+        raise InputError("--faithful-for", None, f"{sampling.system.name} is not chaotic here (λ = {lam:.3g}); "
+                         "choose a chaotic system or parameters")
+    if keyframes <= 0:
+        raise InputError("--faithful-for", None, f"K must be > 0 keyframes, got {keyframes}")
+    r = cell_scale(partition)
+    first_axis = np.eye(len(partition.x0))[0]
+    transient_growth = log_growth(sampling, partition.x0.tolist(), first_axis, sampling.transient)
+    per_keyframe = sampling.stride * sampling.h
+    eps = r * math.exp(-transient_growth - lam * keyframes * per_keyframe)
+    floor = SMALLEST_EPS * max(1.0, abs(partition.x0[0]))
+    if eps < floor:
+        most = (math.log(r / floor) - transient_growth) / (lam * per_keyframe)
+        raise InputError("--faithful-for", None, f"{keyframes:g} keyframes is beyond double precision for "
+                         f"{sampling.system.name} (λ = {lam:.3f}): at most {max(0, int(most))} with this "
+                         "--step and --skip; choose a system with a smaller λ (rossler) for longer tracking")
+    return eps
