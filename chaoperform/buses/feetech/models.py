@@ -1,0 +1,35 @@
+"""The Feetech control tables (data files in tables/) and lookups over them."""
+
+from __future__ import annotations
+
+from functools import cache
+from pathlib import Path
+
+from chaoperform.buses.control_table import ControlTable, ModelSpec, find_model, load_table
+
+TABLES = Path(__file__).with_name("tables")
+
+
+@cache
+def tables() -> tuple[ControlTable, ...]:
+    return tuple(load_table(path) for path in sorted(TABLES.glob("*.toml")))
+
+
+def lookup(model: str) -> tuple[ControlTable, ModelSpec]:
+    """Table and spec of a model name (e.g. "STS3215"); InputError naming the known models."""
+    return find_model(list(tables()), model)
+
+
+def model_name(number: int) -> str:
+    """Model name of a Model_Number, or "" when unknown."""
+    return next((spec.name for table in tables() for spec in table.models.values() if spec.number == number), "")
+
+
+def status_bits(table: ControlTable) -> dict[int, str]:
+    """Bit -> fault name of the Status register (65) and of every reply's error byte."""
+    return {int(bit): name for bit, name in table.extra["status_error_bits"].items()}
+
+
+def status_names(table: ControlTable, bits: int) -> tuple[str, ...]:
+    names = status_bits(table)
+    return tuple(names.get(bit, f"bit {bit}") for bit in range(8) if bits & (1 << bit))
