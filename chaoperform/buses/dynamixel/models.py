@@ -1,0 +1,54 @@
+"""Dynamixel control tables (data files in tables/) and error-bit names."""
+
+from __future__ import annotations
+
+from functools import cache
+from pathlib import Path
+
+from chaoperform.buses.control_table import ControlTable, ModelSpec, find_model, load_table
+
+TABLES_DIR = Path(__file__).with_name("tables")
+TABLE_FILES = {2.0: "x_series.toml", 1.0: "ax_mx.toml"}
+DEFAULT_MODEL = {2.0: "XM430-W350", 1.0: "MX-28"}
+# Protocol 1.0 status error bits that are hardware faults (the others reject the instruction).
+HARDWARE_BITS_1 = ("input voltage", "overheat", "overload")
+
+
+@cache
+def table_for(protocol: float) -> ControlTable:
+    return load_table(TABLES_DIR / TABLE_FILES[float(protocol)])
+
+
+def model(name: str) -> tuple[ControlTable, ModelSpec]:
+    """The table and spec of a model name, e.g. "XM430-W350" or "AX-12A"."""
+    return find_model([table_for(p) for p in TABLE_FILES], name)
+
+
+def model_name(protocol: float, number: int) -> str:
+    spec = table_for(protocol).model_by_number(number)
+    return spec.name if spec is not None else f"model {number}"
+
+
+def error_map(table: ControlTable) -> dict[int, str]:
+    """bit -> name of the hardware error bits: register 70 (2.0) or the status error byte (1.0)."""
+    if "hardware_error_bits" in table.extra:
+        return {int(b): n for b, n in table.extra["hardware_error_bits"].items()}
+    return {int(b): n for b, n in table.extra["status_error_bits"].items() if n in HARDWARE_BITS_1}
+
+
+def error_names(table: ControlTable, bits: int) -> list[str]:
+    return [name for bit, name in sorted(error_map(table).items()) if bits & (1 << bit)]
+
+
+def error_bits(table: ControlTable, names: set[str]) -> int:
+    return sum(1 << bit for bit, name in error_map(table).items() if name in names)
+
+
+def rejection_text(table: ControlTable, error: int) -> str:
+    """Text for the instruction-error part of a status error byte."""
+    if table.protocol >= 2.0:
+        number = error & 0x7F
+        return table.extra["status_error_numbers"].get(str(number), f"error {number}")
+    hardware = error_bits(table, set(HARDWARE_BITS_1))
+    bits = {int(b): n for b, n in table.extra["status_error_bits"].items()}
+    return ", ".join(n for b, n in sorted(bits.items()) if error & ~hardware & (1 << b)) or f"error 0x{error:02x}"

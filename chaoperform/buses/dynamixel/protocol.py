@@ -1,0 +1,68 @@
+"""Dynamixel wire format: instruction codes, Protocol 2.0 CRC-16 and byte stuffing, Protocol 1.0 checksum.
+
+The driver frames packets with dynamixel_sdk; the emulator (buses/emulators/dynamixel.py) uses these.
+"""
+
+from __future__ import annotations
+
+INSTRUCTIONS = {
+    0x01: "PING", 0x02: "READ", 0x03: "WRITE", 0x04: "REG_WRITE", 0x05: "ACTION", 0x06: "FACTORY_RESET",
+    0x08: "REBOOT", 0x10: "CLEAR", 0x55: "STATUS", 0x82: "SYNC_READ", 0x83: "SYNC_WRITE", 0x8A: "FAST_SYNC_READ",
+    0x92: "BULK_READ", 0x93: "BULK_WRITE",
+}
+CODES = {name: code for code, name in INSTRUCTIONS.items()}
+BROADCAST_ID = 0xFE
+ERR_ALERT = 0x80                    # Protocol 2.0 status: hardware error, read Hardware Error Status
+ERR_RESULT_FAIL, ERR_INSTRUCTION, ERR_CRC, ERR_DATA_RANGE, ERR_DATA_LENGTH, ERR_DATA_LIMIT, ERR_ACCESS = range(1, 8)
+
+HEADER2 = b"\xff\xff\xfd"
+
+
+def _crc_table() -> list[int]:
+    table = []
+    for i in range(256):
+        crc = i << 8
+        for _ in range(8):
+            crc = ((crc << 1) ^ 0x8005) if crc & 0x8000 else crc << 1
+        table.append(crc & 0xFFFF)
+    return table
+
+
+_CRC_TABLE = _crc_table()
+
+
+def crc16(data: bytes | bytearray) -> int:
+    """CRC-16/BUYPASS (poly 0x8005, init 0), as Protocol 2.0 uses it; crc16(b"123456789") == 0xFEE8."""
+    crc = 0
+    for byte in data:
+        crc = ((crc << 8) ^ _CRC_TABLE[((crc >> 8) ^ byte) & 0xFF]) & 0xFFFF
+    return crc
+
+
+def stuff(body: bytes) -> bytes:
+    """Insert FD after every FF FF FD inside the instruction/status region."""
+    return body.replace(HEADER2, HEADER2 + b"\xfd")
+
+
+def unstuff(body: bytes) -> bytes:
+    return body.replace(HEADER2 + b"\xfd", HEADER2)
+
+
+def frame2(servo_id: int, body: bytes) -> bytes:
+    """A complete Protocol 2.0 packet: header, id, length, stuffed body (instruction or 0x55 + error), CRC."""
+    stuffed = stuff(body)
+    length = len(stuffed) + 2
+    packet = HEADER2 + bytes([0x00, servo_id, length & 0xFF, length >> 8]) + stuffed
+    crc = crc16(packet)
+    return packet + bytes([crc & 0xFF, crc >> 8])
+
+
+def checksum1(data: bytes | bytearray) -> int:
+    """Protocol 1.0 (and Feetech) checksum over id, length, instruction/error and params."""
+    return ~sum(data) & 0xFF
+
+
+def frame1(servo_id: int, body: bytes) -> bytes:
+    """A complete Protocol 1.0 packet: FF FF id length body checksum."""
+    core = bytes([servo_id, len(body) + 1]) + body
+    return b"\xff\xff" + core + bytes([checksum1(core)])
