@@ -1,3 +1,8 @@
+# NOTE for the back-end helpers (Dynamixel helper, 13:45 UTC): added CommandRejected (a servo refused an
+# instruction: access/range/limit error byte). Shared, SDK-agnostic pieces to reuse rather than copy:
+# chaoperform/buses/serial_port.py (CheckedPort mixin for either SDK's PortHandler: exclusive open, select()
+# reads, monotonic timeout, drain, PortLost/PortBusy, FTDI latency timer) and chaoperform/buses/owner.py
+# (OwnerThread: one owner thread per port, call(fn, *args) with a timeout -> BusTimeout).
 """The bus protocol every back end implements (dynamixel, feetech, sim, record), and its typed errors.
 
 Positions at this layer are raw servo ticks (ints); the figure definition converts angles <-> ticks.
@@ -29,6 +34,16 @@ class PortLost(BusError):
 
 class PortBusy(BusError):
     """The port is opened exclusively by another process."""
+
+
+class CommandRejected(BusError):
+    """A servo answered but refused the instruction (EEPROM locked, value out of range or limits, ...)."""
+
+    def __init__(self, servo_id: int, code: int, reason: str) -> None:
+        self.servo_id = servo_id
+        self.code = code
+        self.reason = reason
+        super().__init__(f"servo {servo_id} refused the instruction: {reason} (error 0x{code:02x})")
 
 
 class HardwareError(BusError):

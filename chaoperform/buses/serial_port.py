@@ -1,0 +1,134 @@
+"""What the vendor SDKs' PortHandlers leave out, as a mixin for either (dynamixel_sdk and scservo_sdk share
+the same PortHandler shape): `class Port(CheckedPort, dynamixel_sdk.PortHandler)`.
+
+- exclusive open: a second process gets PortBusy instead of silently sharing the bus;
+- reads block in select() until bytes or the deadline arrive, instead of busy-waiting on a timeout-0 read;
+- a monotonic clock and a configurable packet timeout (tx time of the packet + 3 bytes + `timeout_ms`);
+- `clearPort()` really drops stale input, and `drain()` waits for a quiet line after a failure, so a late
+  reply is not taken for the next transaction's;
+- serial failures become PortLost / PortBusy;
+- the FTDI latency timer (16 ms by default, which caps a request/reply cycle at ~60 Hz) is read from sysfs
+  on open: set to 1 where writable, else a warning says how; ASYNC_LOW_LATENCY is tried where the port
+  supports it (a pty does not: ENOTTY is ignored).
+"""
+
+from __future__ import annotations
+
+import errno
+import os
+import select
+import time
+import warnings
+from collections.abc import Callable
+from pathlib import Path
+from typing import TypeVar
+
+import serial
+
+from chaoperform.buses.base import PortBusy, PortLost
+
+T = TypeVar("T")
+DEFAULT_TIMEOUT_MS = 20.0
+SYSFS_USB_SERIAL = Path("/sys/bus/usb-serial/devices")
+
+
+def latency_timer_path(port_name: str) -> Path:
+    return SYSFS_USB_SERIAL / Path(os.path.realpath(port_name)).name / "latency_timer"
+
+
+def check_latency_timer(port_name: str, sysfs: Path | None = None) -> int | None:
+    """The FTDI latency timer of a port in ms (None: not an FTDI/usb-serial port); tries to set it to 1."""
+    path = sysfs or latency_timer_path(port_name)
+    try:
+        value = int(path.read_text().strip())
+    except (OSError, ValueError):
+        return None
+    if value > 1:
+        try:
+            path.write_text("1\n")
+            value = int(path.read_text().strip())
+        except (OSError, ValueError):
+            pass
+    if value > 1:
+        warnings.warn(f"{port_name}: USB latency timer is {value} ms (every reply waits for it); set it to 1: "
+                      f"echo 1 | sudo tee {path}  (or a udev rule ATTR{{latency_timer}}=\"1\")", stacklevel=2)
+    return value
+
+
+class CheckedPort:
+    """Mixin placed before an SDK PortHandler in the bases."""
+
+    def __init__(self, port_name: str, timeout_ms: float = DEFAULT_TIMEOUT_MS) -> None:
+        super().__init__(port_name)
+        self.timeout_ms = timeout_ms
+        self.latency_timer_ms: int | None = None
+
+    def setupPort(self, cflag_baud: int) -> bool:  # noqa: N802 (SDK names)
+        if self.is_open:
+            self.closePort()
+        try:
+            self.ser = serial.Serial(port=self.port_name, baudrate=self.baudrate, bytesize=serial.EIGHTBITS,
+                                     timeout=0, exclusive=True)
+        except serial.SerialException as err:
+            if err.errno in (errno.EAGAIN, errno.EWOULDBLOCK, errno.EBUSY) or "exclusively lock" in str(err):
+                raise PortBusy(f"{self.port_name} is opened by another program (close it first)") from err
+            hint = " (add yourself to the dialout group)" if err.errno == errno.EACCES else ""
+            raise PortLost(f"cannot open {self.port_name}: {err}{hint}") from err
+        try:
+            self.ser.set_low_latency_mode(True)
+        except (ValueError, OSError, NotImplementedError):
+            pass  # ptys and CDC-ACM adapters have no ASYNC_LOW_LATENCY
+        self.latency_timer_ms = check_latency_timer(self.port_name)
+        self.is_open = True
+        self.ser.reset_input_buffer()
+        self.tx_time_per_byte = (1000.0 / self.baudrate) * 10.0
+        return True
+
+    def closePort(self) -> None:  # noqa: N802
+        if self.ser is not None:
+            self.ser.close()
+        self.is_open = False
+
+    def clearPort(self) -> None:  # noqa: N802
+        self._guard(self.ser.reset_input_buffer)
+
+    def readPort(self, length: int) -> bytes:  # noqa: N802
+        if length <= 0:
+            return b""
+
+        def read() -> bytes:
+            if not self.ser.in_waiting:
+                remaining_ms = self.packet_timeout - self.getTimeSinceStart()
+                if remaining_ms > 0:
+                    select.select([self.ser.fileno()], [], [], remaining_ms / 1000.0)
+            return self.ser.read(length)
+
+        return self._guard(read)
+
+    def writePort(self, packet: list[int] | bytes) -> int:  # noqa: N802
+        return self._guard(lambda: self.ser.write(bytes(packet)))
+
+    def setPacketTimeout(self, packet_length: int) -> None:  # noqa: N802
+        self.packet_start_time = self.getCurrentTime()
+        self.packet_timeout = self.tx_time_per_byte * (packet_length + 3) + self.timeout_ms
+
+    def getCurrentTime(self) -> float:  # noqa: N802
+        return time.monotonic() * 1000.0
+
+    def drain(self, quiet_s: float, limit_s: float = 1.0) -> None:
+        """Drop input until the line has been quiet for `quiet_s` (at most `limit_s`): late replies."""
+        end = time.monotonic() + limit_s
+        while True:
+            self.clearPort()
+            ready = self._guard(lambda: select.select([self.ser.fileno()], [], [], quiet_s)[0])
+            if not ready or time.monotonic() > end:
+                return
+            time.sleep(0.001)  # let the rest of a packet arrive before dropping it
+
+    def _guard(self, action: Callable[[], T]) -> T:
+        if self.ser is None or not self.ser.is_open:
+            raise PortLost(f"{self.port_name} is closed")
+        try:
+            return action()
+        except (serial.SerialException, OSError) as err:
+            raise PortLost(f"{self.port_name} was lost: {err}") from err
