@@ -13,6 +13,7 @@ from __future__ import annotations
 
 import errno
 import select
+import termios
 import time
 
 import scservo_sdk as scs
@@ -86,5 +87,5 @@ class CheckedPortHandler(scs.PortHandler):
             raise PortLost(f"{self.port_name} is closed")
         try:
             return action()
-        except (serial.SerialException, OSError) as err:
+        except (serial.SerialException, OSError, termios.error) as err:
             raise PortLost(f"{self.port_name} was lost: {err}") from err

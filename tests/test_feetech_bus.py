@@ -1,0 +1,250 @@
+"""The real scservo_sdk against the emulated Feetech bus on a pty: every fault detected as its typed error.
+
+Where the raw SDK gets a fault wrong (stale reply, short reply, hidden error bits, endianness global), the
+test shows the raw SDK's wrong answer first and then ours.
+"""
+
+from __future__ import annotations
+
+import time
+
+import pytest
+import scservo_sdk as scs
+
+from chaoperform.buses.base import BusTimeout, CorruptReply, HardwareError, PortBusy, PortLost
+from chaoperform.buses.emulators.feetech import feetech_bus
+from chaoperform.buses.emulators.pty import Fault
+from chaoperform.buses.feetech import FeetechBus
+
+TIMEOUT_MS = 20.0
+IDS = [1, 2, 3]
+
+
+@pytest.fixture
+def emu():
+    with feetech_bus([(i, "STS3215") for i in IDS]) as bus:
+        yield bus
+
+
+@pytest.fixture
+def bus(emu):
+    with FeetechBus(emu.port, timeout_ms=TIMEOUT_MS) as bus:
+        yield bus
+
+
+def raw_sdk(port: str, protocol_end: int = 0):
+    handler = scs.PortHandler(port)
+    assert handler.openPort()
+    return handler, scs.PacketHandler(protocol_end)
+
+
+def test_ping_scan_and_sdk_ping(emu, bus):
+    assert [(s.id, s.model, s.model_name) for s in bus.scan(range(0, 6))] == [(i, 777, "STS3215") for i in IDS]
+    with pytest.raises(BusTimeout):
+        bus.ping(9)
+
+
+def test_sdk_ping_reads_the_model_number(emu):
+    handler, packets = raw_sdk(emu.port)  # the unmodified SDK's ping = PING + READ(3, 2)
+    assert packets.ping(handler, 1) == (777, scs.COMM_SUCCESS, 0)
+    handler.closePort()
+
+
+def test_goals_are_reached_at_the_servo_speed(bus):
+    bus.set_torque(IDS, True)
+    start = time.monotonic()
+    bus.write_goals({1: 1000, 2: 3000, 3: 2048})
+    mid = bus.read_state(IDS)
+    elapsed = mid[1].time - start
+    moved = 2048 - mid[1].position
+    assert 0 < moved <= 3072 * elapsed + 5   # slewing at <= 45 rpm, not teleporting
+    time.sleep(0.45)
+    state = bus.read_state(IDS)
+    assert [state[i].position for i in IDS] == [1000, 3000, 2048]
+    assert state[1].voltage == pytest.approx(12.0) and state[1].hardware_error == 0
+
+
+def test_profile_velocity_caps_the_speed(bus):
+    bus.set_torque([1], True)
+    bus.set_profile([1], velocity=500, acceleration=0)
+    bus.write_goals({1: 3000})
+    time.sleep(0.2)
+    moved = bus.read_state([1])[1].position - 2048
+    assert 60 <= moved <= 130
+
+
+def test_torque_on_holds_the_present_position(emu, bus):
+    emu.move(1, 1500)                      # moved by hand while limp
+    bus.set_torque([1], True)              # must not jump back to the old goal (2048)
+    time.sleep(0.05)
+    assert bus.read_state([1])[1].position == 1500
+
+
+def test_raw_sdk_returns_a_stale_reply_after_a_timeout_and_ours_does_not(emu):
+    handler, packets = raw_sdk(emu.port)
+    emu.inject(Fault("late", 1, 60.0))     # after the SDK's 34 ms timeout
+    assert packets.read2ByteTxRx(handler, 1, 3)[1] == scs.COMM_RX_TIMEOUT   # Model_Number, reply late
+    emu.clear_faults()
+    value, result, _ = packets.read2ByteTxRx(handler, 1, 56)                  # Present_Position
+    assert result == scs.COMM_SUCCESS and value == 777                        # the stale Model_Number
+    handler.closePort()
+
+    with FeetechBus(emu.port, timeout_ms=TIMEOUT_MS) as ours:
+        emu.inject(Fault("late", 1, 1.5 * TIMEOUT_MS))
+        with pytest.raises(BusTimeout):
+            ours.read_register(1, "Model_Number")
+        emu.clear_faults()
+        assert ours.read_register(1, "Present_Position") == 2048
+        assert ours.read_register(1, "Model_Number") == 777
+
+
+def test_dropped_replies(emu, bus):
+    emu.inject(Fault("drop", 2))
+    with pytest.raises(BusTimeout, match=r"\[2\]"):
+        bus.read_state(IDS)
+    with pytest.raises(BusTimeout):
+        bus.ping(2)
+    emu.clear_faults()
+    assert set(bus.read_state(IDS)) == set(IDS)
+
+
+def test_occasional_drops_are_retried(emu):
+    with FeetechBus(emu.port, timeout_ms=TIMEOUT_MS, retries=6) as ours:
+        emu.inject(Fault("drop", None, 0.3))
+        for _ in range(5):
+            assert ours.read_register(1, "Present_Position") == 2048
+
+
+def test_corrupt_checksum(emu, bus):
+    emu.inject(Fault("corrupt", 1))
+    with pytest.raises(CorruptReply):
+        bus.read_register(1, "Present_Position")
+    with pytest.raises(CorruptReply):
+        bus.read_state([1, 2])
+
+
+def test_short_reply_raw_sdk_reads_the_checksum_and_ours_refuses(emu, bus):
+    emu.inject(Fault("short", 1))
+    handler, packets = raw_sdk(emu.port)
+    value, result, _ = packets.read2ByteTxRx(handler, 1, 56)
+    assert result == scs.COMM_SUCCESS and value != 2048       # low byte + the checksum byte
+    handler.closePort()
+    with pytest.raises(CorruptReply, match="data byte"):
+        bus.read_register(1, "Present_Position")
+    with pytest.raises(CorruptReply, match="data byte"):
+        bus.read_state(IDS)
+
+
+def test_servo_vanishing(emu, bus):
+    assert set(bus.read_state(IDS)) == set(IDS)
+    emu.inject(Fault("vanish", 3))
+    with pytest.raises(BusTimeout, match=r"\[3\]"):
+        bus.read_state(IDS)
+    assert [s.id for s in bus.scan(IDS)] == [1, 2]
+    emu.inject(Fault("vanish", 2))
+    with pytest.raises(BusTimeout, match=r"\[2, 3\]"):   # a silent servo in the middle of the chain
+        bus.read_state(IDS)
+
+
+@pytest.mark.parametrize("kind, bit, name", [("overload", 0x20, "overload"), ("overheat", 0x04, "overheat")])
+def test_overload_and_overheat_bits_are_not_hidden(emu, bus, kind, bit, name):
+    bus.set_torque([1], True)
+    emu.inject(Fault(kind, 1))
+    handler, packets = raw_sdk(emu.port)
+    group = scs.GroupSyncRead(handler, packets, 56, 2)
+    group.addParam(1)
+    assert group.txRxPacket() == scs.COMM_SUCCESS and group.getData(1, 56, 2) == 2048   # error byte dropped
+    handler.closePort()
+
+    state = bus.read_state([1, 2])
+    assert state[1].hardware_error & bit and name in state[1].hardware_error_names
+    assert state[2].hardware_error == 0
+    with pytest.raises(HardwareError) as err:
+        bus.read_register(1, "Torque_Enable")
+    assert err.value.servo_id == 1 and name in err.value.decoded
+    assert emu.servos[1].get("Torque_Enable") == 0           # Unloading_Condition switched the torque off
+
+
+def test_temperature_rises_under_load(emu):
+    servo = emu.servos[1]
+    servo.set("Torque_Enable", 1)
+    servo.external_load = 0.8
+    before = servo.get("Present_Temperature")
+    emu.advance(time.monotonic() + 20.0)
+    assert servo.get("Present_Temperature") >= before + 15
+    assert servo.get("Present_Load") == 800 and servo.get("Status") == 0
+
+
+def test_port_closing_under_us(emu, bus):
+    emu.close_port()
+    time.sleep(0.05)
+    with pytest.raises(PortLost):
+        bus.read_state(IDS)
+
+
+def test_exclusive_open(emu, bus):
+    with pytest.raises(PortBusy):
+        FeetechBus(emu.port).open()
+
+
+def test_waiting_does_not_burn_a_core(bus):
+    wall, cpu = time.perf_counter(), time.process_time()
+    for _ in range(5):
+        with pytest.raises(BusTimeout):
+            bus.ping(7)
+    wall, cpu = time.perf_counter() - wall, time.process_time() - cpu
+    assert wall >= 5 * 3 * TIMEOUT_MS / 1000      # every retry waited its timeout ...
+    assert cpu < 0.3 * wall                        # ... asleep in select(), not spinning
+
+
+def test_broadcast_gets_no_reply_except_ping(emu):
+    handler, packets = raw_sdk(emu.port)
+    assert packets.write1ByteTxRx(handler, 0xFE, 40, 1)[0] == scs.COMM_SUCCESS
+    time.sleep(0.03)
+    assert handler.getBytesAvailable() == 0
+    assert all(emu.servos[i].get("Torque_Enable") == 1 for i in IDS)
+    handler.writePort(bytes([0xFF, 0xFF, 0xFE, 0x02, 0x01, 0xFE]))  # broadcast PING
+    time.sleep(0.03)
+    replies = handler.readPort(64)
+    assert [replies[k + 2] for k in range(0, len(replies), 6)] == IDS
+    handler.closePort()
+
+
+def test_eeprom_writes_need_unlock_to_persist(emu, bus):
+    handler, packets = raw_sdk(emu.port)
+    assert packets.write1ByteTxRx(handler, 2, 13, 55) == (scs.COMM_SUCCESS, 0)   # Lock still 1
+    handler.closePort()
+    assert bus.read_register(2, "Max_Temperature_Limit") == 55
+    emu.servos[2].power_cycle()
+    assert bus.read_register(2, "Max_Temperature_Limit") == 70                   # lost: it was locked
+
+    bus.set_torque([1], True)
+    bus.write_eeprom(1, "Max_Temperature_Limit", 60)    # torque off, unlock, write, lock
+    bus.write_eeprom(1, "Homing_Offset", -1000)         # sign-magnitude, bit 11
+    assert bus.read_register(1, "Lock") == 1 and bus.read_register(1, "Torque_Enable") == 0
+    emu.servos[1].power_cycle()
+    assert bus.read_register(1, "Max_Temperature_Limit") == 60
+    assert bus.read_register(1, "Homing_Offset") == -1000
+    with pytest.raises(ValueError, match="EEPROM"):
+        bus.write_register(1, "Max_Temperature_Limit", 65)
+    with pytest.raises(ValueError, match="does not fit"):
+        bus.write_goals({1: 40000})
+
+
+def test_scs_big_endian_next_to_sts_in_one_process(emu):
+    with feetech_bus([(1, "SCS0009")]) as scs_emu:
+        handler, sts_packets = raw_sdk(emu.port, 0)
+        scs_handler, _ = raw_sdk(scs_emu.port, 1)          # the SDK's byte order is a module global ...
+        assert sts_packets.read2ByteTxRx(handler, 1, 3)[0] == 0x0903   # ... so STS 777 now reads as 2307
+        handler.closePort()
+        scs_handler.closePort()
+        with FeetechBus(emu.port, timeout_ms=TIMEOUT_MS) as sts_bus, \
+                FeetechBus(scs_emu.port, model="SCS0009", timeout_ms=TIMEOUT_MS) as scs_bus:
+            for _ in range(3):
+                assert sts_bus.ping(1).model == 777 and scs_bus.ping(1).model == 1284
+                assert sts_bus.read_state([1])[1].position == 2048
+                assert scs_bus.read_state([1])[1].position == 512
+            scs_bus.set_torque([1], True)
+            scs_bus.write_goals({1: 700})
+            time.sleep(0.3)
+            assert scs_bus.read_state([1])[1].position == 700
