@@ -17,6 +17,7 @@ from __future__ import annotations
 import errno
 import os
 import select
+import termios
 import time
 import warnings
 from collections.abc import Callable
@@ -130,5 +131,5 @@ class CheckedPort:
             raise PortLost(f"{self.port_name} is closed")
         try:
             return action()
-        except (serial.SerialException, OSError) as err:
+        except (serial.SerialException, OSError, termios.error) as err:  # termios.error: tcflush on a dead pty
             raise PortLost(f"{self.port_name} was lost: {err}") from err

@@ -17,21 +17,20 @@ from __future__ import annotations
 import threading
 import time
 from collections.abc import Callable, Iterable, Mapping, Sequence
-from concurrent.futures import ThreadPoolExecutor
-from concurrent.futures import TimeoutError as FutureTimeout
 from typing import TypeVar
 
 import scservo_sdk as scs
 from scservo_sdk import scservo_def
 
 from chaoperform.buses.base import (
-    Bus, BusError, BusTimeout, CorruptReply, HardwareError, PortLost, ServoInfo, ServoState,
+    Bus, BusError, BusTimeout, CommandRejected, CorruptReply, HardwareError, PortLost, ServoInfo, ServoState,
 )
 from chaoperform.buses.feetech import codec
 from chaoperform.buses.feetech.codec import BROADCAST_ID, Instruction, Packet
-from chaoperform.buses.feetech.port import DEFAULT_TIMEOUT_MS, CheckedPortHandler
 from chaoperform.buses.control_table import Register
 from chaoperform.buses.feetech.models import lookup, model_name, status_names
+from chaoperform.buses.owner import OwnerThread
+from chaoperform.buses.serial_port import CheckedPort
 from chaoperform.errors import InputError
 
 T = TypeVar("T")
@@ -39,6 +38,11 @@ T = TypeVar("T")
 _SDK_LOCK = threading.Lock()  # guards scservo_def.SCS_END, a module global of the SDK
 STATE_FIRST, STATE_LAST = "Present_Position", "Status"  # one sync read covers position..status
 SDK_BAUDS = (4800, 9600, 14400, 19200, 38400, 57600, 115200, 128000, 250000, 500000, 1000000)
+DEFAULT_TIMEOUT_MS = 50.0  # LeRobot's patch of the SDK's 34 ms packet timeout, which slow adapters miss
+
+
+class FeetechPort(CheckedPort, scs.PortHandler):
+    """scservo_sdk's PortHandler whose clearPort() really drops stale input (the SDK's only drains TX)."""
 
 
 class FeetechBus(Bus):
@@ -56,9 +60,8 @@ class FeetechBus(Bus):
         self.voltage_unit = float(self.table.extra["voltage_unit"])
         self.port_name, self.baud = port, baud
         self.timeout_ms, self.scan_timeout_ms, self.retries = timeout_ms, scan_timeout_ms, retries
-        self.call_timeout_s = call_timeout_s
-        self._owner: ThreadPoolExecutor | None = None
-        self._port: CheckedPortHandler | None = None
+        self._owner = OwnerThread(f"feetech {port}", call_timeout_s)
+        self._port: FeetechPort | None = None
         self._packets: scs.protocol_packet_handler | None = None
         self._dirty = False
         self._state_start, self._state_len = self.table.span(STATE_FIRST, STATE_LAST)
@@ -66,24 +69,22 @@ class FeetechBus(Bus):
     # -- Bus interface ------------------------------------------------------------------------------------
 
     def open(self) -> None:
-        if self._owner is not None:
+        if self._owner.running:
             return
-        self._owner = ThreadPoolExecutor(1, thread_name_prefix=f"feetech {self.port_name}")
+        self._owner.start()
         try:
             self._call(self._open)
         except BaseException:
-            self._owner.shutdown(wait=False)
-            self._owner = None
+            self._owner.stop()
             raise
 
     def close(self) -> None:
-        if self._owner is None:
+        if not self._owner.running:
             return
         try:
             self._call(self._close)
         finally:
-            self._owner.shutdown(wait=True)
-            self._owner = None
+            self._owner.stop()
 
     def ping(self, servo_id: int) -> ServoInfo:
         return self._call(self._ping, servo_id, self.timeout_ms, self.retries)
@@ -145,22 +146,16 @@ class FeetechBus(Bus):
                 self._write(servo_id, self.lock, 1)
             stored = self._read(servo_id, name)
             if stored != value:
-                raise CorruptReply(f"servo {servo_id}: {name} reads back {stored} after writing {value}")
+                raise CommandRejected(servo_id, 0, f"{name} reads back {stored} after writing {value}")
         self._call(eeprom)
 
     # -- owner-thread side --------------------------------------------------------------------------------
 
     def _call(self, fn: Callable[..., T], *args: object) -> T:
-        if self._owner is None:
-            raise PortLost(f"{self.port_name}: bus is not open")
-        future = self._owner.submit(fn, *args)
-        try:
-            return future.result(timeout=self.call_timeout_s)
-        except FutureTimeout:
-            raise BusTimeout(f"{self.port_name}: bus call did not finish in {self.call_timeout_s} s") from None
+        return self._owner.call(fn, *args)
 
     def _open(self) -> None:
-        self._port = CheckedPortHandler(self.port_name, self.timeout_ms)
+        self._port = FeetechPort(self.port_name, self.timeout_ms)
         self._port.baudrate = self.baud
         self._port.openPort()
         self._packets = scs.PacketHandler(int(self.table.protocol))
