@@ -64,24 +64,59 @@ def cell_scale(partition: AttractorPartition) -> float:
     return 0.5 * float(np.median(distances[:, 1]))
 
 
-def faithful_for(partition: AttractorPartition, keyframes: float) -> float:
-    """The perturbation eps along x0's first coordinate that tracks the original for about ``keyframes``."""
+def first_divergence(partition: AttractorPartition, perturbation: float, horizon: int) -> int:
+    """Index of the first posture where the variation from x0 + perturbation leaves the original
+    itinerary (``horizon`` if it follows it that long)."""
+    from chaoperform.chaos.stream import VariationStream
+
+    varied = VariationStream(partition, perturbation).take(horizon)
+    original = np.arange(horizon) if horizon <= partition.n else VariationStream(partition).take(horizon)
+    differ = np.flatnonzero(original != varied)
+    return int(differ[0]) if len(differ) else horizon
+
+
+def estimate_perturbation(partition: AttractorPartition, keyframes: float) -> float:
+    """The formula: eps = r · exp(-G - λ·K·(m+1)·h) along x0's first coordinate."""
     sampling = partition.sampling
     lam = largest_lyapunov(sampling)
     if lam <= 0:
         raise InputError("--faithful-for", None, f"{sampling.system.name} is not chaotic here (λ = {lam:.3g}); "
                          "choose a chaotic system or parameters")
-    if keyframes <= 0:
-        raise InputError("--faithful-for", None, f"K must be > 0 keyframes, got {keyframes}")
-    r = cell_scale(partition)
     first_axis = np.eye(len(partition.x0))[0]
     transient_growth = log_growth(sampling, partition.x0.tolist(), first_axis, sampling.transient)
-    per_keyframe = sampling.stride * sampling.h
-    eps = r * math.exp(-transient_growth - lam * keyframes * per_keyframe)
+    return cell_scale(partition) * math.exp(-transient_growth - lam * keyframes * sampling.stride * sampling.h)
+
+
+def faithful_for(partition: AttractorPartition, keyframes: float, rounds: int = 16) -> float:
+    """The perturbation eps (first coordinate) whose variation follows the original for about ``keyframes``.
+
+    Starts from ``estimate_perturbation`` and refines it by bisection on ln eps against the measured
+    first divergence, which fixes the formula's error for few, large cells and large eps. The first
+    divergence is a step function of eps, so "about K" is the nearest step that exists.
+    """
+    if not keyframes > 0:
+        raise InputError("--faithful-for", None, f"K must be > 0 keyframes, got {keyframes}")
+    k = max(1, round(keyframes))
     floor = SMALLEST_EPS * max(1.0, abs(partition.x0[0]))
-    if eps < floor:
-        most = (math.log(r / floor) - transient_growth) / (lam * per_keyframe)
+    reach = first_divergence(partition, floor, k)
+    if reach < k:
         raise InputError("--faithful-for", None, f"{keyframes:g} keyframes is beyond double precision for "
-                         f"{sampling.system.name} (λ = {lam:.3f}): at most {max(0, int(most))} with this "
-                         "--step and --skip; choose a system with a smaller λ (rossler) for longer tracking")
-    return eps
+                         f"{partition.sampling.system.name} (λ = {largest_lyapunov(partition.sampling):.3f}): "
+                         f"at most {reach} here; choose a system with a smaller λ (rossler) for longer tracking")
+    low = math.log(floor)  # ln eps: low follows the original for >= k keyframes, high does not
+    high = math.log(max(estimate_perturbation(partition, keyframes), floor)) + 2.0
+    widest = math.log(float(np.ptp(partition.generators, axis=0).max()))
+    reached = {low: reach, high: first_divergence(partition, math.exp(high), k + 1)}
+    while high < widest and reached[high] >= k:
+        low, high = high, high + 2.0
+        reached[high] = first_divergence(partition, math.exp(high), k + 1)
+    for _ in range(rounds):
+        middle = 0.5 * (low + high)
+        reached[middle] = first_divergence(partition, math.exp(middle), k + 1)
+        if reached[middle] >= k:
+            low = middle
+        else:
+            high = middle
+    # the first divergence jumps with eps: take the side of the jump nearer to K (by ratio)
+    reached[low] = first_divergence(partition, math.exp(low), 4 * k)
+    return math.exp(min((low, high), key=lambda u: abs(math.log((reached[u] + 1) / (k + 1)))))

@@ -1,0 +1,93 @@
+"""How much of the original does a variation keep? Metrics beside two baselines.
+
+Reads a variation record (from `chaoperform vary`) and compares it with a random shuffle and a block
+shuffle of the same keyframes and length (seeded by the record's seed, or --seed):
+  2-gram / 3-gram   fraction of the variation's transitions (triples) that occur in the original
+  same position     fraction of positions showing the original's keyframe there (tracking)
+  mean/longest run  lengths of the stretches that play the original in order
+  coverage          distinct keyframes shown / keyframes in the piece
+A chaotic variation keeps phrases of the original (high 2-gram) while reordering them (low same
+position); a random shuffle keeps nothing; a block shuffle keeps phrases but never the position.
+
+Examples:
+  chaoperform analyze salsa.json
+  chaoperform analyze salsa.json --block 16 --json
+"""
+
+from __future__ import annotations
+
+import argparse
+import json
+from collections.abc import Callable
+
+from chaoperform.chaos.baselines import block_shuffle, random_shuffle
+from chaoperform.chaos.metrics import MetricTable, compare
+from chaoperform.chaos.record import load_record, source_indices
+from chaoperform.errors import InputError
+
+NAME = "analyze"
+HELP = "resemblance metrics of a variation record beside random and block-shuffle baselines"
+
+Sequences = dict[str, list]  # label -> posture sequence (keyframe indices, None for inserted postures)
+Section = Callable[[dict, Sequences], MetricTable]
+
+
+def resemblance_section(record: dict, sequences: Sequences) -> MetricTable:
+    """n-gram preservation, same position, preserved runs and coverage."""
+    return compare(sequences, len(record["source"]["keyframe_frames"]))
+
+
+# Metric sections, in table order. Another part adds its own: SECTIONS.append(my_section).
+SECTIONS: list[Section] = [resemblance_section]
+
+
+def configure(parser: argparse.ArgumentParser) -> None:
+    parser.add_argument("record", metavar="RECORD.json", help="a variation record written by `chaoperform vary`")
+    parser.add_argument("--block", type=int, default=8, metavar="B", help="block length of the block shuffle (8)")
+    parser.add_argument("--seed", type=int, metavar="S", help="seed of the baselines (default: the record's)")
+    parser.add_argument("--json", action="store_true", help="print JSON instead of a table")
+
+
+def sequences_of(record: dict, block: int, seed: int) -> Sequences:
+    """The variation and its two baselines, all of the variation's length."""
+    n = len(record["source"]["keyframe_frames"])
+    variation = source_indices(record)
+    return {
+        "variation": variation,
+        "random shuffle": random_shuffle(n, len(variation), seed).tolist(),
+        f"block shuffle ({block})": block_shuffle(n, len(variation), block, seed).tolist(),
+    }
+
+
+def analyze(record: dict, block: int = 8, seed: int | None = None) -> MetricTable:
+    """Every section's metrics for the record's variation and baselines."""
+    if block < 1:
+        raise InputError("--block", None, f"must be at least 1 keyframe, got {block}")
+    sequences = sequences_of(record, block, record["parameters"]["seed"] if seed is None else seed)
+    table: MetricTable = {}
+    for section in SECTIONS:
+        table.update(section(record, sequences))
+    return table
+
+
+def run(args: argparse.Namespace) -> int:
+    record = load_record(args.record)
+    table = analyze(record, args.block, args.seed)
+    if args.json:
+        print(json.dumps({"record": args.record, "keyframes": len(record["source"]["keyframe_frames"]),
+                          "length": len(record["postures"]), "metrics": table}, indent=1))
+        return 0
+    from rich.console import Console
+    from rich.table import Table
+
+    labels = list(next(iter(table.values())))
+    out = Table(title=f"{args.record}: {len(record['postures'])} postures, "
+                      f"{len(record['source']['keyframe_frames'])} keyframes")
+    out.add_column("metric")
+    for label in labels:
+        out.add_column(label, justify="right")
+    for name, values in table.items():
+        whole = all(float(v).is_integer() for v in values.values())
+        out.add_row(name, *(f"{values[label]:.0f}" if whole else f"{values[label]:.3f}" for label in labels))
+    Console().print(out)
+    return 0

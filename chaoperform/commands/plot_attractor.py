@@ -1,0 +1,132 @@
+"""Draw the attractor partition behind a variation (as in Bradley & Stuart's figure 3).
+
+Shows, projected on a coordinate plane: the trajectory from x0, the generators (one per keyframe,
+coloured by keyframe number), their Voronoi cells in the projection, and the variation's itinerary
+(the path through the generators of the cells it visits, in order) drawn over them.
+
+Give a variation record (from `chaoperform vary`) to draw that variation, or a piece (.bvh or
+.poses.json) with the same options as `vary` to draw a fresh one.
+
+Examples:
+  chaoperform plot-attractor salsa.json --out salsa_attractor.png
+  chaoperform plot-attractor data/cmu_salsa/60_02_scaled.bvh --keyframes 4 --plane xy --out a.png
+"""
+
+from __future__ import annotations
+
+import argparse
+
+import numpy as np
+
+from chaoperform.chaos.integrate import Sampling
+from chaoperform.chaos.partition import AttractorPartition
+from chaoperform.commands.vary import configure_variation, make_partition, make_stream
+from chaoperform.errors import InputError
+
+NAME = "plot-attractor"
+HELP = "draw trajectory, generators, Voronoi cells and a variation's itinerary to a PNG"
+
+PLANES = {"xy": (0, 1), "xz": (0, 2), "yz": (1, 2)}
+
+
+def configure(parser: argparse.ArgumentParser) -> None:
+    parser.add_argument("input", metavar="SOURCE_OR_RECORD", help="variation record (.json) or piece (.bvh, .poses.json)")
+    parser.add_argument("--out", required=True, metavar="FILE.png", help="image to write")
+    parser.add_argument("--plane", choices=sorted(PLANES), default="xz", help="projection plane (xz)")
+    parser.add_argument("--length", type=int, metavar="N", help="postures of a fresh variation (default: keyframes)")
+    configure_variation(parser)
+
+
+def _from_record(path: str) -> tuple[AttractorPartition, list[int], str]:
+    from chaoperform.chaos.record import load_record, partition_from_record, source_indices
+
+    record = load_record(path)
+    itinerary = [i for i in source_indices(record) if i is not None]
+    return partition_from_record(record), itinerary, _title(record["parameters"])
+
+
+def _from_source(args: argparse.Namespace) -> tuple[AttractorPartition, list[int], str]:
+    from chaoperform.motion.io import load_motion
+    from chaoperform.motion.keyframes import select_keyframes
+
+    frames = select_keyframes(load_motion(args.input), args.keyframes)
+    partition = make_partition(args, len(frames))
+    stream, p = make_stream(args, partition)
+    length = len(frames) if args.length is None else args.length
+    if length <= 0:
+        raise InputError("--length", None, f"must be at least 1 posture, got {length}")
+    return partition, stream.take(length).tolist(), _title(p)
+
+
+def _title(parameters: dict) -> str:
+    eps = parameters["perturbation"]
+    return f"{parameters['system']}, perturbation {eps:.3g}" if isinstance(eps, float) else \
+        f"{parameters['system']}, perturbation {eps}"
+
+
+def dense_trajectory(partition: AttractorPartition) -> np.ndarray:
+    """Every RK4 step from x0 through the last generator (for drawing)."""
+    s = partition.sampling
+    every_step = Sampling(s.system, s.params, s.h, s.transient, 0)
+    points, _ = every_step.points(every_step.start(partition.x0), partition.n * s.stride)
+    return points
+
+
+def _voronoi_segments(points: np.ndarray) -> np.ndarray:
+    from scipy.spatial import QhullError, Voronoi
+
+    try:
+        vor = Voronoi(points)
+    except (QhullError, ValueError):
+        return np.zeros((0, 2, 2))
+    ridges = [r for r in vor.ridge_vertices if -1 not in r]
+    return vor.vertices[np.array(ridges)] if ridges else np.zeros((0, 2, 2))
+
+
+def plot(partition: AttractorPartition, itinerary: list[int], plane: str, title: str, out: str) -> None:
+    """Write the figure to ``out``."""
+    import matplotlib
+
+    matplotlib.use("Agg")
+    import matplotlib.pyplot as plt
+    from matplotlib.collections import LineCollection
+
+    a, b = PLANES[plane]
+    if partition.sampling.system.dimension <= max(a, b):
+        raise InputError("--plane", None, f"{partition.sampling.system.name} has only "
+                         f"{partition.sampling.system.dimension} coordinates; choose xy")
+    gens = partition.generators[:, [a, b]]
+    path = dense_trajectory(partition)[:, [a, b]]
+    fig, ax = plt.subplots(figsize=(8, 7), dpi=120)
+    ax.add_collection(LineCollection(_voronoi_segments(gens), colors="0.75", linewidths=0.4, zorder=1))
+    ax.plot(path[:, 0], path[:, 1], color="0.55", linewidth=0.3, zorder=2, label="trajectory from x0")
+    dots = ax.scatter(gens[:, 0], gens[:, 1], c=np.arange(len(gens)), cmap="viridis", s=max(2, 600 / len(gens) ** 0.5),
+                      zorder=3, label="generators (keyframes)")
+    route = gens[np.asarray(itinerary, dtype=int)]
+    busy = len(route) > 300
+    ax.plot(route[:, 0], route[:, 1], color="crimson", linewidth=0.3 if busy else 0.8, alpha=0.35 if busy else 0.75,
+            zorder=4, label="variation itinerary")
+    ax.plot(*route[0], marker="o", color="crimson", markersize=6, zorder=5)
+    pad = 0.05 * np.ptp(path, axis=0)
+    ax.set_xlim(path[:, 0].min() - pad[0], path[:, 0].max() + pad[0])
+    ax.set_ylim(path[:, 1].min() - pad[1], path[:, 1].max() + pad[1])
+    ax.set_xlabel(plane[0])
+    ax.set_ylabel(plane[1])
+    ax.set_title(f"{partition.n} keyframes on {title}", fontsize=10)
+    fig.colorbar(dots, ax=ax, label="keyframe")
+    ax.legend(loc="upper right", fontsize=8)
+    try:
+        fig.savefig(out)
+    except OSError as err:
+        raise InputError(out, None, f"cannot write the image: {err}") from None
+    finally:
+        plt.close(fig)
+
+
+def run(args: argparse.Namespace) -> int:
+    name = args.input.lower()
+    is_record = name.endswith(".json") and not name.endswith(".poses.json")
+    partition, itinerary, title = _from_record(args.input) if is_record else _from_source(args)
+    plot(partition, itinerary, args.plane, title, args.out)
+    print(f"{args.out}: {partition.n} generators, {len(itinerary)} postures of itinerary ({args.plane} plane)")
+    return 0

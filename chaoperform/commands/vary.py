@@ -1,0 +1,169 @@
+"""Make a chaotic variation of a movement piece (Bradley & Stuart, Chaos 8:800, 1998).
+
+The piece's key postures are laid out along a chaotic trajectory (Lorenz by default): keyframe i owns
+the Voronoi cell of the i-th trajectory point. A second trajectory, started a little away from the
+first, visits the cells in a new order: the variation. Small perturbations follow the original for a
+while and then wander off, keeping coherent phrases of it; --perturb 0 plays the original exactly.
+
+Say how long the variation should follow the original with --faithful-for K (keyframes), or give the
+displacement itself with --perturb EPS (first coordinate of x0) or --perturb a,b,c (all coordinates).
+Without either, the variation follows the original for about a quarter of its keyframes.
+
+Examples:
+  chaoperform vary data/cmu_salsa/60_02_scaled.bvh --out salsa.json --bvh salsa_variation.bvh
+  chaoperform vary piece.poses.json --keyframes all --faithful-for 20 --length 200 --out v.json
+  chaoperform vary piece.bvh --system rossler --perturb 0.001,0,0 --skip 12 --out v.json
+"""
+
+from __future__ import annotations
+
+import argparse
+from collections.abc import Callable, Iterator
+from contextlib import contextmanager
+
+import numpy as np
+
+from chaoperform.chaos.integrate import Sampling
+from chaoperform.chaos.lyapunov import faithful_for, largest_lyapunov
+from chaoperform.chaos.metrics import resemblance
+from chaoperform.chaos.partition import AttractorPartition, displaced
+from chaoperform.chaos.record import build_record, save_record, source_indices
+from chaoperform.chaos.stream import VariationStream
+from chaoperform.chaos.systems import get_system, system_names
+from chaoperform.errors import InputError
+from chaoperform.motion.motion import Motion
+
+NAME = "vary"
+HELP = "make a chaotic variation of a piece: record (JSON) and optionally a playable BVH"
+
+PROGRESS_FROM = 20_000  # postures; shorter variations finish before a bar would help
+
+
+def configure_variation(parser: argparse.ArgumentParser) -> None:
+    """The options that define a partition and a variation (shared with plot-attractor)."""
+    parser.add_argument("--keyframes", default="auto", metavar="all|auto|HZ",
+                        help="key postures: every frame, pauses of the body (default), or a rate in Hz")
+    parser.add_argument("--system", default="lorenz", metavar="NAME",
+                        help=f"chaotic system: {', '.join(system_names())} or package.module:attribute")
+    parser.add_argument("--param", action="append", default=[], metavar="NAME=VALUE",
+                        help="override a system parameter, e.g. --param r=30 (repeatable)")
+    amount = parser.add_mutually_exclusive_group()
+    amount.add_argument("--perturb", metavar="EPS|a,b,c",
+                        help="displacement of x0: one number moves the first coordinate, a,b,c all of them")
+    amount.add_argument("--faithful-for", type=float, metavar="K",
+                        help="choose the displacement so the variation follows the original for about K keyframes")
+    parser.add_argument("--skip", type=int, default=8, metavar="M", help="RK4 steps skipped between keyframes (8)")
+    parser.add_argument("--step", type=float, default=0.01, metavar="H", help="RK4 step (0.01)")
+    parser.add_argument("--transient", type=int, default=1000, metavar="T", help="RK4 steps dropped first (1000)")
+
+
+def configure(parser: argparse.ArgumentParser) -> None:
+    parser.add_argument("source", metavar="SOURCE", help="the piece: a .bvh or .poses.json file")
+    configure_variation(parser)
+    parser.add_argument("--length", type=int, metavar="N", help="postures to emit (default: number of keyframes)")
+    parser.add_argument("--seed", type=int, default=0, metavar="S", help="seed for baselines and later stages (0)")
+    parser.add_argument("--out", required=True, metavar="OUT.json", help="variation record to write")
+    parser.add_argument("--bvh", metavar="OUT.bvh", help="also write the variation as a BVH at the source frame rate")
+
+
+def parse_perturbation(text: str) -> float | list[float]:
+    """"0.001" -> 0.001, "0.001,0,0" -> [0.001, 0.0, 0.0]."""
+    try:
+        values = [float(v) for v in text.split(",")]
+    except ValueError:
+        raise InputError("--perturb", None, f"{text!r}: give a number or comma-separated numbers") from None
+    return values[0] if len(values) == 1 else values
+
+
+def _params(pairs: list[str]) -> dict[str, float]:
+    out = {}
+    for pair in pairs:
+        name, sep, value = pair.partition("=")
+        try:
+            out[name.strip()] = float(value)
+        except ValueError:
+            sep = ""
+        if not sep:
+            raise InputError("--param", None, f"{pair!r}: write NAME=VALUE, e.g. r=28")
+    return out
+
+
+def make_partition(args: argparse.Namespace, n: int) -> AttractorPartition:
+    """The partition of ``n`` keyframes on the attractor the options name."""
+    sampling = Sampling(get_system(args.system), _params(args.param), args.step, args.transient, args.skip)
+    return AttractorPartition(n, sampling)
+
+
+def make_stream(args: argparse.Namespace, partition: AttractorPartition) -> tuple[VariationStream, dict]:
+    """The variation stream the options ask for, and the record's parameters describing it."""
+    if args.perturb is not None:
+        perturbation, k = parse_perturbation(args.perturb), None
+    else:
+        k = args.faithful_for if args.faithful_for is not None else max(1.0, partition.n / 4)
+        perturbation = faithful_for(partition, k)
+    start = displaced(partition.x0, perturbation)
+    parameters = {
+        **partition.sampling.to_json(),
+        "system": args.system,
+        "x0": partition.x0.tolist(),
+        "perturbation": perturbation,
+        "x0_variation": start.tolist(),
+        "faithful_for": k,
+        "lyapunov": largest_lyapunov(partition.sampling),
+    }
+    return VariationStream(partition, perturbation), parameters
+
+
+@contextmanager
+def progress_bar(total: int, label: str) -> Iterator[Callable[[int], None] | None]:
+    """A rich progress bar on stderr for long work (``None`` when short or not a terminal)."""
+    from rich.console import Console
+    from rich.progress import Progress
+
+    console = Console(stderr=True)
+    if total < PROGRESS_FROM or not console.is_terminal:
+        yield None
+        return
+    with Progress(console=console, transient=True) as bar:
+        task = bar.add_task(label, total=total)
+        yield lambda done: bar.update(task, completed=done)
+
+
+def render(motion: Motion, record: dict) -> Motion:
+    """The variation as motion at the source frame rate: keyframes in variation order, slerped between.
+
+    Each transition lasts the source's median keyframe spacing (one frame with --keyframes all).
+    """
+    from chaoperform.motion.motion import interpolate
+
+    frames = np.asarray(record["source"]["keyframe_frames"])
+    steps = max(1, int(round(float(np.median(np.diff(frames))))))
+    return interpolate(motion, frames[np.asarray(source_indices(record))], steps)
+
+
+def run(args: argparse.Namespace) -> int:
+    from chaoperform.motion.bvh import write_bvh
+    from chaoperform.motion.io import load_motion
+    from chaoperform.motion.keyframes import select_keyframes
+
+    motion = load_motion(args.source)
+    frames = select_keyframes(motion, args.keyframes)
+    length = len(frames) if args.length is None else args.length
+    if length <= 0:
+        raise InputError("--length", None, f"must be at least 1 posture, got {length}")
+    partition = make_partition(args, len(frames))
+    stream, parameters = make_stream(args, partition)
+    with progress_bar(length, "varying") as progress:
+        indices = stream.take(length, progress)
+    source = {"file": args.source, "keyframes": str(args.keyframes), "keyframe_frames": frames.tolist(),
+              "frame_time": motion.frame_time}
+    record = build_record(source, {**parameters, "length": length, "seed": args.seed}, indices)
+    save_record(record, args.out)
+    if args.bvh:
+        write_bvh(render(motion, record), args.bvh)
+    m = resemblance(indices.tolist(), len(frames))
+    print(f"{args.out}: {length} postures from {len(frames)} keyframes, {args.system} "
+          f"(λ = {parameters['lyapunov']:.3f}), perturbation {parameters['perturbation']}; "
+          f"2-gram {m['2-gram']:.3f}, same position {m['same position']:.3f}, longest run {m['longest run']:.0f}"
+          + (f"; BVH {args.bvh}" if args.bvh else ""))
+    return 0
