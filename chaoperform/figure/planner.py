@@ -1,0 +1,294 @@
+"""Control-rate planner: keyframe targets at a tempo -> smooth, speed- and acceleration-limited setpoints.
+
+Between keyframes the curve is a quintic (minimum-jerk) segment per joint. A keyframe is passed with the
+monotone harmonic-mean velocity of its two neighbouring slopes (zero where a joint turns back or the next
+keyframe is not known yet) and zero acceleration, so position, velocity and acceleration are continuous.
+After the curve a second-order limiter holds every servo to its `max_speed` and `max_accel`. Setpoints are
+evaluated from the actual time of the tick (`sample(t)`): a late tick lands where the curve is, it never
+replays missed ticks. Tempo changes, hold, freeze and stop re-fit the current segment from the curve's
+present position, velocity and acceleration, so nothing jumps.
+"""
+
+from __future__ import annotations
+
+from collections import deque
+from dataclasses import dataclass
+
+import numpy as np
+
+# A tick later than this many control periods is integrated as if it were this late (the gate's step clamp
+# uses the same bound, so a planner that follows its limits never trips the clamp).
+LATE_TICK_PERIODS = 2.0
+
+
+@dataclass(frozen=True)
+class Segment:
+    """One quintic per joint from time t0 for `duration` seconds; coeffs (6, n) in powers of (t - t0)."""
+
+    t0: float
+    duration: float
+    coeffs: np.ndarray
+    target: np.ndarray
+    end_velocity: np.ndarray
+
+    @classmethod
+    def fit(cls, t0: float, duration: float, p0, v0, a0, p1, v1) -> Segment:
+        """Quintic from (p0, v0, a0) to (p1, v1, 0) in `duration` seconds."""
+        T = float(duration)
+        h = p1 - p0
+        c3 = (20 * h - (8 * v1 + 12 * v0) * T - 3 * a0 * T**2) / (2 * T**3)
+        c4 = (-30 * h + (14 * v1 + 16 * v0) * T + 3 * a0 * T**2) / (2 * T**4)
+        c5 = (12 * h - 6 * (v1 + v0) * T - a0 * T**2) / (2 * T**5)
+        coeffs = np.stack([p0, v0, a0 / 2, c3, c4, c5])
+        return cls(t0, T, coeffs, np.array(p1, dtype=float), np.array(v1, dtype=float))
+
+    @property
+    def t1(self) -> float:
+        return self.t0 + self.duration
+
+    def state(self, t: float) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+        """Position, velocity and acceleration at time t (clamped to the segment)."""
+        tau = min(max(t - self.t0, 0.0), self.duration)
+        c = self.coeffs
+        p = ((((c[5] * tau + c[4]) * tau + c[3]) * tau + c[2]) * tau + c[1]) * tau + c[0]
+        v = (((5 * c[5] * tau + 4 * c[4]) * tau + 3 * c[3]) * tau + 2 * c[2]) * tau + c[1]
+        a = ((20 * c[5] * tau + 12 * c[4]) * tau + 6 * c[3]) * tau + 2 * c[2]
+        return p, v, a
+
+
+def _braking_speed(distance: np.ndarray, adt: np.ndarray, dt: float) -> np.ndarray:
+    """Fastest speed v from which ticks at v, v - adt, v - 2 adt, ... (> 0) cover at most `distance`."""
+    d = np.maximum(distance, 0.0)
+    k = np.floor(np.sqrt(0.25 + 2.0 * d / (adt * dt)) - 0.5)  # whole ticks of braking
+    return (d / dt + adt * k * (k + 1) / 2) / (k + 1)
+
+
+def pass_velocity(p0: np.ndarray, p1: np.ndarray, p2: np.ndarray, t01: float, t12: float) -> np.ndarray:
+    """Velocity through keyframe p1: harmonic mean of the slopes where they agree in sign, else 0."""
+    d1 = (p1 - p0) / t01
+    d2 = (p2 - p1) / t12
+    same = d1 * d2 > 0
+    return np.where(same, 2 * d1 * d2 / np.where(same, d1 + d2, 1.0), 0.0)
+
+
+class Planner:
+    """Keyframes at a tempo (keyframes per minute) -> setpoints; call `sample(t)` once per control tick.
+
+    `push(angles, beats)` queues a keyframe that takes `beats` keyframe periods to reach. Keep at least two
+    queued for flowing motion: a keyframe is passed without stopping only if the next one is already known.
+    """
+
+    def __init__(self, figure, rate_hz: float = 100.0, tempo: float = 60.0) -> None:
+        self.figure = figure
+        self.rate_hz = float(rate_hz)
+        self.period = 1.0 / self.rate_hz
+        self.lower = np.asarray(figure.lower, dtype=float)
+        self.upper = np.asarray(figure.upper, dtype=float)
+        self.max_speed = np.asarray(figure.max_speed, dtype=float)
+        self.max_accel = np.asarray(figure.max_accel, dtype=float)
+        self.n = len(self.lower)
+        self.tempo = self._valid_tempo(tempo)
+        self.queue: deque[tuple[np.ndarray, float]] = deque()
+        self.mode = "run"  # "run" | "hold" (finish the segment, take no new keyframe) | "freeze" | "stop"
+        self.reset(np.asarray(figure.safe_pose, dtype=float), 0.0)
+
+    # --- state -------------------------------------------------------------------------------------
+    def reset(self, position, t: float) -> None:
+        """Start at rest at `position` (e.g. the present position read from the bus) at time t."""
+        position = self._valid_angles(position)
+        self.q = position.copy()
+        self.v = np.zeros(self.n)
+        self.rest = position.copy()
+        self.segment: Segment | None = None
+        self.t_last = float(t)
+
+    @property
+    def idle(self) -> bool:
+        """Nothing queued or under way and the setpoint has settled."""
+        return (
+            self.segment is None
+            and (not self.queue or self.mode != "run")
+            and bool(np.all(np.abs(self.v) < 1e-6))
+            and bool(np.all(np.abs(self.q - self.rest) < 1e-6))
+        )
+
+    @property
+    def stopped(self) -> bool:
+        return self.mode == "stop" and self.idle
+
+    # --- input -------------------------------------------------------------------------------------
+    def push(self, angles, beats: float = 1.0) -> None:
+        """Queue a keyframe target (servo order, rad; clipped to the servo limits)."""
+        if not (beats > 0 and np.isfinite(beats)):
+            raise ValueError(f"beats must be a positive number, got {beats!r}")
+        self.queue.append((np.clip(self._valid_angles(angles), self.lower, self.upper), float(beats)))
+
+    def clear(self) -> None:
+        """Drop queued keyframes (the segment under way is finished)."""
+        self.queue.clear()
+
+    def set_tempo(self, tempo: float, t: float) -> None:
+        """Change the tempo (keyframes per minute); the segment under way is re-timed from time t."""
+        tempo = self._valid_tempo(tempo)
+        seg = self.segment
+        if seg is not None and t < seg.t1:
+            ratio = tempo / self.tempo
+            remaining = (seg.t1 - max(t, seg.t0)) / ratio
+            self._refit(t, remaining, seg.end_velocity * ratio)
+        self.tempo = tempo
+
+    def hold(self, t: float) -> None:
+        """Arrive at the current target, come to rest there and take no new keyframe until `resume`."""
+        seg = self.segment
+        if seg is not None and t < seg.t1:
+            self._refit(t, seg.t1 - max(t, seg.t0), np.zeros(self.n))
+        self.mode = "hold"
+
+    def freeze(self, t: float) -> None:
+        """Decelerate now, within the acceleration limits, and rest until `resume` (queue kept)."""
+        self._brake()
+        self.mode = "freeze"
+
+    def stop(self, t: float) -> None:
+        """Decelerate now within the acceleration limits, drop the queue and stay (`stopped` once at rest)."""
+        self._brake()
+        self.queue.clear()
+        self.mode = "stop"
+
+    def resume(self, t: float) -> None:
+        """Leave hold or freeze: the next queued keyframe starts from where the curve rests."""
+        if self.mode in ("hold", "freeze"):
+            self.mode = "run"
+
+    def replan(self, position, t: float, is_safe=None) -> None:
+        """Restart at rest from `position` (the gate's held setpoint) towards the next safe keyframe.
+
+        The target under way is abandoned; queued keyframes for which `is_safe(angles)` is False are dropped.
+        """
+        self.reset(position, t)
+        if is_safe is not None:
+            while self.queue and not is_safe(self.queue[0][0]):
+                self.queue.popleft()
+
+    # --- output ------------------------------------------------------------------------------------
+    def sample(self, t: float) -> np.ndarray:
+        """The setpoint at time t (servo order, rad). Call once per tick with the tick's actual time."""
+        t = float(t)
+        dt = min(t - self.t_last, LATE_TICK_PERIODS * self.period)
+        if dt <= 0.0:
+            return self.q.copy()
+        y, yd = self._curve(t, self.t_last)
+        self.t_last = t
+        self._limit(y, yd, dt)
+        return self.q.copy()
+
+    def _curve(self, t: float, t_prev: float) -> tuple[np.ndarray, np.ndarray]:
+        """Curve position and velocity at t; a segment leaving rest starts at the previous tick t_prev."""
+        seg = self.segment
+        while seg is not None and t >= seg.t1:
+            self.rest = seg.target
+            self.segment = seg = self._next_segment(seg.t1, seg.target, seg.end_velocity)
+        if seg is None and self.mode == "run" and self.queue:
+            self.segment = seg = self._next_segment(t_prev, self.rest, np.zeros(self.n))
+        if seg is None:
+            return self.rest, np.zeros(self.n)
+        p, v, _ = seg.state(t)
+        return p, v
+
+    def _next_segment(self, t0: float, p0: np.ndarray, v0: np.ndarray) -> Segment | None:
+        if self.mode != "run" or not self.queue:
+            return None
+        target, beats = self.queue.popleft()
+        duration = beats * 60.0 / self.tempo
+        if self.queue:
+            following, next_beats = self.queue[0]
+            v1 = pass_velocity(p0, target, following, duration, next_beats * 60.0 / self.tempo)
+        else:
+            v1 = np.zeros(self.n)
+        return Segment.fit(t0, duration, p0, v0, np.zeros(self.n), target, v1)
+
+    def _limit(self, y: np.ndarray, yd: np.ndarray, dt: float) -> None:
+        """Move (q, v) to the curve point y (velocity yd) within max_speed, max_accel and the joint limits.
+
+        A joint that can reach y this tick within its limits lands on it exactly; a lagging one approaches
+        no faster than it can still brake, relative to the curve and before the joint limits.
+        """
+        adt = self.max_accel * dt
+        y = np.clip(y, self.lower, self.upper)
+        track = (y - self.q) / dt
+        exact = (
+            (np.abs(track) <= self.max_speed) & (np.abs(track - self.v) <= adt)
+            & (track <= _braking_speed(self.upper - self.q, adt, dt))
+            & (-track <= _braking_speed(self.q - self.lower, adt, dt))
+        )
+        if exact.all():
+            self.q, self.v = y, track
+            return
+        brake = _braking_speed(np.abs(y - self.q), adt, dt)
+        v = yd + np.clip(track - yd, -brake, brake)
+        v = np.clip(v, -_braking_speed(self.q - self.lower, adt, dt), _braking_speed(self.upper - self.q, adt, dt))
+        v = np.clip(v, -self.max_speed, self.max_speed)
+        v = np.where(exact, track, np.clip(v, self.v - adt, self.v + adt))
+        self.q = np.clip(np.where(exact, y, self.q + v * dt), self.lower, self.upper)
+        self.v = v
+
+    def _refit(self, t: float, remaining: float, v1: np.ndarray) -> None:
+        seg = self.segment
+        p, v, a = seg.state(t)
+        if remaining < self.period:
+            remaining = self.period
+        self.segment = Segment.fit(max(t, seg.t0), remaining, p, v, a, seg.target, v1)
+
+    def _brake(self) -> None:
+        """Rest at the point where the limiter can stop from its present velocity."""
+        self.segment = None
+        stop_at = self.q + self.v * np.abs(self.v) / (2.0 * self.max_accel)
+        self.rest = np.clip(stop_at, self.lower, self.upper)
+
+    # --- validation --------------------------------------------------------------------------------
+    def _valid_angles(self, angles) -> np.ndarray:
+        a = np.asarray(angles, dtype=float)
+        if a.shape != (self.n,):
+            raise ValueError(f"expected {self.n} joint angles, got shape {a.shape}")
+        if not np.all(np.isfinite(a)):
+            raise ValueError("joint angles must be finite (NaN or inf refused)")
+        return a
+
+    @staticmethod
+    def _valid_tempo(tempo: float) -> float:
+        tempo = float(tempo)
+        if not (tempo > 0 and np.isfinite(tempo)):
+            raise ValueError(f"tempo must be a positive number of keyframes per minute, got {tempo!r}")
+        return tempo
+
+
+def plan(
+    figure,
+    keyframes,
+    tempo: float,
+    rate_hz: float = 100.0,
+    beats=None,
+    settle_s: float = 10.0,
+) -> tuple[np.ndarray, np.ndarray]:
+    """Offline: a whole keyframe sequence (K, n) -> (times (N,), setpoints (N, n)) at the control rate.
+
+    The figure starts at rest on keyframe 0 at t = 0; the output ends once it has settled on the last
+    keyframe (at most `settle_s` after the last segment).
+    """
+    keyframes = np.asarray(keyframes, dtype=float)
+    if keyframes.ndim != 2 or len(keyframes) == 0:
+        raise ValueError(f"expected keyframes of shape (K, n), got {keyframes.shape}")
+    beats = np.ones(len(keyframes)) if beats is None else np.asarray(beats, dtype=float)
+    planner = Planner(figure, rate_hz, tempo)
+    planner.reset(np.clip(keyframes[0], planner.lower, planner.upper), 0.0)
+    for angles, b in zip(keyframes[1:], beats[1:]):
+        planner.push(angles, b)
+    end = float(beats[1:].sum()) * 60.0 / planner.tempo + settle_s
+    times, out = [0.0], [planner.q.copy()]
+    tick = 0
+    while not planner.idle and times[-1] < end:
+        tick += 1
+        t = tick * planner.period
+        out.append(planner.sample(t))
+        times.append(t)
+    return np.asarray(times), np.asarray(out)
