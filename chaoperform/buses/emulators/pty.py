@@ -444,6 +444,7 @@ class EmulatedBus:
         self._writes = []
         replies = self.codec.execute(self, instruction)
         self._record({"event": "instruction", **self.codec.describe(instruction), "writes": self._writes})
+        self._last_due = 0.0
         for reply in replies:
             self._send(reply, now)
 
@@ -468,7 +469,7 @@ class EmulatedBus:
             data = data[:-1]
         if corrupt:
             data = data[:-1] + bytes([data[-1] ^ 0xFF])
-        due = max(now + delay, self._last_due)   # replies leave in bus order
+        due = max(now + delay, self._last_due)   # one instruction's replies leave in bus order
         self._last_due = due
         self._seq += 1
         heapq.heappush(self._pending, (due, self._seq, data))

@@ -1,0 +1,115 @@
+"""Serve an emulated Dynamixel or Feetech bus on a pseudo-terminal, to rehearse a show with no hardware.
+
+Prints the port path (first line of output) and serves until stopped (Ctrl-C or SIGTERM). Point any
+chaoperform command, or the vendors' own tools, at that path as if it were a USB adapter. The servos
+(ids and models) come from the figure, start at its safe pose, move toward their goals at their own speed,
+warm up under load, and can be made to fail on purpose with --fault KIND[:ID[:VALUE]] (ID * = every servo):
+  drop:3       servo 3 never answers (drop:3:0.1 = one reply in ten lost)
+  corrupt:3    replies with a flipped CRC/checksum byte     late:3:80   replies 80 ms late
+  short:3      replies one data byte short                  vanish:3:10 servo 3 leaves the bus after 10 s
+  overload:3   overload error + torque shutdown             overheat:3  overheat error + torque shutdown
+  close:30     the port disappears after 30 s (a pulled USB cable)
+--record FILE appends every instruction the host sent (decoded register writes, monotonic timestamps) as
+JSON lines, flushed per line.
+
+Examples:
+  chaoperform emulate dynamixel --figure marionette
+  chaoperform emulate dynamixel --ids 1-6 --model XM430-W350 --fault late:2:60 --record bus.jsonl
+  chaoperform emulate feetech --figure so_arm --link /tmp/feetech0
+"""
+
+from __future__ import annotations
+
+import argparse
+import os
+import signal
+import sys
+import threading
+from collections.abc import Callable
+from pathlib import Path
+
+from chaoperform.buses.emulators.pty import FAULT_KINDS, EmulatedBus, Fault
+from chaoperform.commands.scan import parse_ids
+from chaoperform.errors import InputError
+
+NAME = "emulate"
+HELP = "serve an emulated servo bus on a pty (prints its path) until stopped"
+DEFAULT_MODEL = {"dynamixel": "XM430-W350", "feetech": "STS3215"}
+
+
+def _dynamixel(servos: list[tuple[int, str]], protocol: float | None, record: str | None) -> EmulatedBus:
+    from chaoperform.buses.emulators.dynamixel import dynamixel_bus
+
+    return dynamixel_bus(servos, protocol=protocol, record=record)
+
+
+def _feetech(servos: list[tuple[int, str]], protocol: float | None, record: str | None) -> EmulatedBus:
+    from chaoperform.buses.emulators.feetech import feetech_bus
+
+    return feetech_bus(servos, record=record)
+
+
+EMULATORS: dict[str, Callable[[list[tuple[int, str]], float | None, str | None], EmulatedBus]] = {
+    "dynamixel": _dynamixel, "feetech": _feetech}
+
+
+def configure(parser: argparse.ArgumentParser) -> None:
+    parser.add_argument("kind", choices=sorted(EMULATORS), help="servo family to emulate")
+    parser.add_argument("--figure", help="figure name or path: its servo ids, models and safe pose")
+    parser.add_argument("--ids", help="servo ids without a figure, e.g. 1-6")
+    parser.add_argument("--model", help="servo model for --ids (default XM430-W350 / STS3215)")
+    parser.add_argument("--protocol", type=float, choices=(1.0, 2.0),
+                        help="Dynamixel protocol (default: the models' own)")
+    parser.add_argument("--fault", action="append", default=[], metavar="KIND[:ID[:VALUE]]",
+                        help=f"inject a fault (repeatable): {', '.join(FAULT_KINDS)}")
+    parser.add_argument("--record", help="append every host instruction to this JSON-lines file")
+    parser.add_argument("--link", help="also make this path a symlink to the pty (replaced if it is a link)")
+
+
+def _servos(args: argparse.Namespace) -> tuple[list[tuple[int, str]], dict[int, int]]:
+    """(id, model) pairs and start positions (ticks) from the figure or --ids."""
+    if args.figure:
+        from chaoperform.figure.definition import load_figure
+
+        figure = load_figure(args.figure)
+        if figure.bus.kind not in (args.kind, "sim"):
+            raise InputError(figure.path, "bus.kind", f"the figure has {figure.bus.kind} servos, not {args.kind}")
+        ticks = figure.to_ticks(figure.safe_pose)
+        return [(s.id, s.model) for s in figure.servos], {s.id: int(t) for s, t in zip(figure.servos, ticks)}
+    if not args.ids:
+        raise InputError("emulate", None, "give --figure NAME or --ids 1-6")
+    model = args.model or DEFAULT_MODEL[args.kind]
+    return [(i, model) for i in parse_ids(args.ids, args.kind)], {}
+
+
+def run(args: argparse.Namespace) -> int:
+    servos, start = _servos(args)
+    faults = [Fault.parse(spec) for spec in args.fault]
+    bus = EMULATORS[args.kind](servos, args.protocol, args.record)
+    for servo_id, ticks in start.items():
+        bus.move(servo_id, ticks)
+        bus.servos[servo_id].set(bus.servos[servo_id].ROLES["goal"], ticks)
+    if args.link:
+        link = Path(args.link)
+        if link.is_symlink():
+            link.unlink()
+        link.symlink_to(bus.port)
+    stop = threading.Event()
+    signal.signal(signal.SIGTERM, lambda *_: stop.set())
+    with bus:
+        for fault in faults:
+            bus.inject(fault)
+        print(bus.port, flush=True)
+        print(f"serving {len(servos)} {args.kind} servo(s) {[i for i, _ in servos]} on {bus.port}"
+              f"{' (faults: ' + ', '.join(args.fault) + ')' if faults else ''}; Ctrl-C to stop",
+              file=sys.stderr, flush=True)
+        try:
+            while not stop.wait(0.2) and not bus.closed:
+                pass
+        except KeyboardInterrupt:
+            pass
+    if args.link and Path(args.link).is_symlink():
+        os.unlink(args.link)
+    instructions = sum(1 for e in bus.events if e["event"] == "instruction")
+    print(f"stopped after {instructions} instruction(s)", file=sys.stderr)
+    return 0
