@@ -241,7 +241,7 @@ class SafetyGate:
         if not kinds:
             return self._last, None
         names = tuple(self.names[i] for i in sorted(joints))
-        return self._last, self._record(Intervention(t, kinds[-1], names, detail="+".join(kinds)))
+        return self._last, self._record(Intervention(t, kinds[-1], names, detail="+".join(kinds)), kinds)
 
     def _elapsed(self, t: float | None) -> float:
         if t is None or self._t_last is None:
@@ -253,9 +253,10 @@ class SafetyGate:
         self._t_last = t
         return self._last, self._record(intervention)
 
-    def _record(self, intervention: Intervention) -> Intervention:
+    def _record(self, intervention: Intervention, kinds: list[str] | None = None) -> Intervention:
+        """Log an intervention; `counts` gets one per correction applied (limit and step may coincide)."""
         self.interventions.append(intervention)
-        self.counts[intervention.kind] += 1
+        self.counts.update(kinds or [intervention.kind])
         log.info("gate %s at t=%s: %s %s %s", intervention.kind, intervention.time, intervention.detail,
                  ",".join(intervention.joints), ",".join("-".join(p) for p in intervention.geoms))
         return intervention
