@@ -1,0 +1,122 @@
+"""`chaoperform vary`, `analyze` and `plot-attractor` on the CMU salsa piece, and their bad-input errors."""
+
+from __future__ import annotations
+
+import json
+import subprocess
+import sys
+
+import numpy as np
+import pytest
+
+from chaoperform.chaos.record import load_record, source_indices
+from chaoperform.cli import main
+from chaoperform.motion.io import load_motion
+from chaoperform.motion.quaternion import angle_between
+from tests.conftest import CMU_LEAD
+
+SALSA = str(CMU_LEAD)
+
+
+def test_perturb_zero_reproduces_the_source_record_and_bvh(tmp_path, cmu_motion, capsys):
+    out, bvh = tmp_path / "v.json", tmp_path / "v.bvh"
+    assert main(["vary", SALSA, "--keyframes", "all", "--perturb", "0", "--out", str(out), "--bvh", str(bvh)]) == 0
+    assert "2101 postures" in capsys.readouterr().out
+    record = load_record(out)
+    assert source_indices(record) == list(range(2101))
+    assert record["source"]["keyframe_frames"] == list(range(2101)) and record["parameters"]["perturbation"] == 0.0
+    played = load_motion(bvh)
+    assert len(played) == 2101 and played.frame_time == pytest.approx(cmu_motion.frame_time)
+    assert angle_between(played.rotations, cmu_motion.rotations).max() < 1e-6
+    assert np.abs(played.root_positions - cmu_motion.root_positions).max() < 1e-6
+
+
+def test_default_variation_of_key_postures(tmp_path, cmu_motion):
+    out, bvh = tmp_path / "v.json", tmp_path / "v.bvh"
+    assert main(["vary", SALSA, "--length", "100", "--out", str(out), "--bvh", str(bvh)]) == 0
+    record = load_record(out)
+    p = record["parameters"]
+    frames = record["source"]["keyframe_frames"]
+    n = len(frames)
+    assert record["source"]["keyframes"] == "auto" and 20 < n < 60
+    assert p["faithful_for"] == n / 4 and 0.85 < p["lyapunov"] < 0.95 and p["length"] == 100
+    assert p["x0_variation"][0] == p["x0"][0] + p["perturbation"]
+    indices = source_indices(record)
+    assert len(indices) == 100 and indices != list(range(n)) + indices[n:]
+    played = load_motion(bvh)
+    steps = round(float(np.median(np.diff(frames))))
+    assert len(played) == 99 * steps + 1
+    # every keyframe of the variation appears in the BVH at its beat
+    for beat in (0, 1, 50, 99):
+        source_frame = frames[indices[beat]]
+        assert angle_between(played.rotations[beat * steps], cmu_motion.rotations[source_frame]).max() < 1e-5
+
+
+def test_faithful_for_and_vector_perturbation(tmp_path):
+    out = tmp_path / "v.json"
+    assert main(["vary", SALSA, "--keyframes", "all", "--faithful-for", "120", "--out", str(out)]) == 0
+    indices = np.array(source_indices(load_record(out)))
+    first = int(np.flatnonzero(indices != np.arange(len(indices)))[0])
+    assert 120 / 1.3 <= first <= 120 * 1.3
+    assert main(["vary", SALSA, "--keyframes", "4", "--perturb", "0.5,-0.5,0.25", "--system", "rossler",
+                 "--param", "c=5.7", "--skip", "20", "--out", str(out)]) == 0
+    p = load_record(out)["parameters"]
+    assert p["perturbation"] == [0.5, -0.5, 0.25] and p["x0_variation"] == [1.5, 0.5, 1.25]
+    assert p["system"] == "rossler" and p["skip"] == 20
+
+
+def test_analyze_table_and_json(tmp_path, capsys):
+    out = tmp_path / "v.json"
+    main(["vary", SALSA, "--keyframes", "all", "--perturb", "1e-3", "--out", str(out)])
+    capsys.readouterr()
+    assert main(["analyze", str(out), "--json"]) == 0
+    report = json.loads(capsys.readouterr().out)
+    metrics = report["metrics"]
+    assert report["keyframes"] == 2101 and set(metrics["2-gram"]) == {"variation", "random shuffle", "block shuffle (8)"}
+    assert metrics["2-gram"]["variation"] > 0.7 > 0.01 > metrics["2-gram"]["random shuffle"]
+    assert main(["analyze", str(out), "--block", "16"]) == 0
+    table = capsys.readouterr().out
+    assert "same position" in table and "block shuffle (16)" in table
+
+
+def test_plot_attractor_from_record_and_source(tmp_path):
+    out = tmp_path / "v.json"
+    main(["vary", SALSA, "--keyframes", "4", "--perturb", "0.1", "--out", str(out)])
+    for argv in (["plot-attractor", str(out), "--out", str(tmp_path / "r.png")],
+                 ["plot-attractor", SALSA, "--keyframes", "4", "--plane", "xy", "--out", str(tmp_path / "s.png")]):
+        assert main(argv) == 0
+        png = (tmp_path / argv[-1].rsplit("/", 1)[-1]).read_bytes()
+        assert png[:8] == b"\x89PNG\r\n\x1a\n" and len(png) > 20_000
+
+
+@pytest.mark.parametrize("argv, says", [
+    (["vary", "missing.bvh"], "missing.bvh"),
+    (["vary", SALSA, "--length", "0"], "--length"),
+    (["vary", SALSA, "--length", "-3"], "--length"),
+    (["vary", SALSA, "--keyframes", "0.01"], "keyframes"),
+    (["vary", SALSA, "--perturb", "tiny"], "--perturb"),
+    (["vary", SALSA, "--perturb", "1,2"], "--perturb"),
+    (["vary", SALSA, "--system", "chua"], "--system"),
+    (["vary", SALSA, "--param", "r"], "--param"),
+    (["vary", SALSA, "--param", "rho=28"], "rho"),
+    (["vary", SALSA, "--keyframes", "all", "--faithful-for", "5000"], "--faithful-for"),
+    (["vary", SALSA, "--step", "0"], "--step"),
+    (["analyze", SALSA], "60_02_scaled.bvh"),
+    (["analyze", "missing.json"], "missing.json"),
+    (["plot-attractor", "missing.json"], "missing.json"),
+])
+def test_bad_input_is_one_line_and_exit_2(tmp_path, capsys, argv, says):
+    if argv[0] != "analyze":
+        argv = [*argv, "--out", str(tmp_path / "out.json" if argv[0] == "vary" else tmp_path / "out.png")]
+    assert main(argv) == 2
+    err = capsys.readouterr().err
+    assert err.count("\n") == 1 and says in err and "Traceback" not in err
+
+
+def test_bad_bvh_file_as_a_whole_process(tmp_path):
+    bad = tmp_path / "broken.bvh"
+    bad.write_text("HIERARCHY\nROOT Hips\n{\n  OFFSET 0 0\n")
+    run = subprocess.run([sys.executable, "-m", "chaoperform", "vary", str(bad), "--out", str(tmp_path / "v.json")],
+                         capture_output=True, text=True)
+    assert run.returncode == 2 and run.stderr.count("\n") == 1 and "broken.bvh" in run.stderr
+    assert not (tmp_path / "v.json").exists()
