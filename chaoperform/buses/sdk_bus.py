@@ -1,0 +1,217 @@
+"""What the two vendor-SDK back ends share (dynamixel_sdk and scservo_sdk have the same PortHandler,
+GroupSync* and result-code shapes): the owner thread, open/close, bounded retries with a drain after each
+failure, result codes -> typed errors, value encoding from the control table, scan, torque, sync write and
+the collection of sync-read replies with our own id checks.
+
+A back end subclasses SdkBus and sets `sdk` (the SDK module), `port_class` (a CheckedPort subclass) and
+`table`; it implements `_make_packets()`, `_ping(id, timeout_ms, retries)`, `_read(id, name)`,
+`_write(id, name, value)`, and for sync reads `_reply_id(rx)` and `_unpack(rx, id, n_params, what)`.
+"""
+
+from __future__ import annotations
+
+from collections.abc import Callable, Iterable, Iterator, Mapping
+from contextlib import AbstractContextManager, contextmanager, nullcontext
+from types import ModuleType
+from typing import Any, TypeVar
+
+from chaoperform.buses.base import Bus, BusError, BusTimeout, CorruptReply, PortLost, ServoInfo
+from chaoperform.buses.control_table import ControlTable, Register
+from chaoperform.buses.owner import OwnerThread
+from chaoperform.buses.serial_port import CheckedPort
+
+T = TypeVar("T")
+
+
+class SdkBus(Bus):
+    sdk: ModuleType
+    port_class: type[CheckedPort]
+    table: ControlTable
+
+    def __init__(self, port: str, baud: int, *, timeout_ms: float, scan_timeout_ms: float, retries: int,
+                 call_timeout_s: float) -> None:
+        self.port_name, self.baud = port, baud
+        self.timeout_ms, self.scan_timeout_ms, self.retries = timeout_ms, scan_timeout_ms, retries
+        self._owner = OwnerThread(f"{self.kind} {port}", call_timeout_s)
+        self._port: Any = None
+        self._packets: Any = None
+        self._dirty = False
+
+    # -- Bus interface ------------------------------------------------------------------------------------
+    def open(self) -> None:
+        if self._owner.running:
+            return
+        self._owner.start()
+        try:
+            self._call(self._open)
+        except BaseException:
+            self._owner.stop()
+            raise
+
+    def close(self) -> None:
+        if not self._owner.running:
+            return
+        try:
+            self._call(self._close)
+        finally:
+            self._owner.stop()
+
+    def ping(self, servo_id: int) -> ServoInfo:
+        return self._call(self._ping, servo_id, self.timeout_ms, self.retries)
+
+    def scan(self, ids: Iterable[int]) -> list[ServoInfo]:
+        """Unicast pings with the short scan timeout and no retries."""
+        def scan_all() -> list[ServoInfo]:
+            found = []
+            for servo_id in sorted(set(ids)):
+                try:
+                    found.append(self._ping(servo_id, self.scan_timeout_ms, 0))
+                except BusTimeout:
+                    continue
+            return found
+        return self._call(scan_all)
+
+    def set_torque(self, ids: Iterable[int], enabled: bool) -> None:
+        """Torque on first makes the goal the present position, so no servo jumps to a stale goal."""
+        def torque() -> None:
+            for servo_id in ids:
+                if enabled:
+                    self._write(servo_id, "Goal_Position", self._read(servo_id, "Present_Position"))
+                self._write_torque(servo_id, enabled)
+        self._call(torque)
+
+    def write_goals(self, goals: Mapping[int, int]) -> None:
+        self._call(self._sync_write, "Goal_Position", goals)
+
+    def read_register(self, servo_id: int, name: str) -> int:
+        return self._call(self._read, servo_id, name)
+
+    # -- owner-thread side --------------------------------------------------------------------------------
+    def _call(self, fn: Callable[..., T], *args: object) -> T:
+        return self._owner.call(fn, *args)
+
+    def _make_packets(self) -> Any:
+        raise NotImplementedError
+
+    def _open(self) -> None:
+        self._port = self.port_class(self.port_name, self.timeout_ms)
+        self._port.baudrate = self.baud
+        self._port.openPort()
+        self._packets = self._make_packets()
+
+    def _close(self) -> None:
+        if self._port is not None and self._port.ser is not None:
+            self._port.closePort()
+        self._port = None
+
+    @contextmanager
+    def _timeout(self, timeout_ms: float) -> Iterator[None]:
+        self._port.timeout_ms = timeout_ms
+        try:
+            yield
+        finally:
+            self._port.timeout_ms = self.timeout_ms
+
+    def _retry(self, action: Callable[[], T], retries: int | None = None) -> T:
+        failure: BusError | None = None
+        for _ in range((self.retries if retries is None else retries) + 1):
+            try:
+                return action()
+            except (BusTimeout, CorruptReply) as err:
+                failure = err
+        raise failure
+
+    def _sdk_guard(self) -> AbstractContextManager[Any]:
+        """Held around every SDK exchange (Feetech: its endianness global)."""
+        return nullcontext()
+
+    def _sdk(self, action: Callable[[], T]) -> T:
+        """One SDK exchange: drain after an earlier failure, run, release the SDK's busy flag."""
+        port = self._port
+        if port is None:
+            raise PortLost(f"{self.port_name}: bus is not open")
+        if self._dirty:
+            port.drain(2 * port.timeout_ms / 1000.0)
+            self._dirty = False
+        with self._sdk_guard():
+            try:
+                return action()
+            finally:
+                port.is_using = False  # the SDK leaves it set when an exception passes through it
+
+    def _check(self, result: int, what: str) -> None:
+        sdk = self.sdk
+        if result == sdk.COMM_SUCCESS:
+            return
+        self._dirty = True
+        if result == sdk.COMM_RX_TIMEOUT:
+            raise BusTimeout(f"{what}: no reply within {self._port.timeout_ms:g} ms")
+        if result == sdk.COMM_RX_CORRUPT:
+            raise CorruptReply(f"{what}: incomplete reply or bad checksum/CRC")
+        if result in (sdk.COMM_TX_FAIL, sdk.COMM_TX_ERROR):
+            raise PortLost(f"{what}: could not send the request")
+        raise BusError(f"{what}: {self._packets.getTxRxResult(result)}")
+
+    def _corrupt(self, message: str) -> CorruptReply:
+        self._dirty = True
+        return CorruptReply(message)
+
+    def _encode(self, reg: Register, value: int) -> bytes:
+        """The register's bytes for `value`; ValueError where the table would clamp or wrap it."""
+        data = self.table.encode(reg, int(value))
+        if self.table.decode(reg, data) != int(value):
+            raise ValueError(f"{value} does not fit {reg.name} ({reg.size} byte(s), {reg.encoding})")
+        return data
+
+    def _write_torque(self, servo_id: int, enabled: bool) -> None:
+        self._write(servo_id, "Torque_Enable", int(enabled))
+
+    def _sync_write(self, name: str, values: Mapping[int, int]) -> None:
+        if not values:
+            return
+        reg = self.table[name]
+        group = self.sdk.GroupSyncWrite(self._port, self._packets, reg.address, reg.size)
+        for servo_id, value in values.items():
+            group.addParam(int(servo_id), list(self._encode(reg, value)))
+        self._check(self._sdk(group.txPacket), f"sync write {name}")
+
+    def _receive(self) -> tuple[list[int], int]:
+        """One status packet from the SDK's rxPacket: (raw bytes, result)."""
+        raise NotImplementedError
+
+    def _reply_id(self, rx: list[int]) -> int:
+        raise NotImplementedError
+
+    def _unpack(self, rx: list[int], servo_id: int, n_params: int, what: str) -> Any:
+        raise NotImplementedError
+
+    def _sync_read(self, address: int, length: int, ids: list[int]) -> dict[int, Any]:
+        """SYNC_READ through the SDK's GroupSyncRead request; every reply checked whole by `_unpack`
+        (the SDK's own receive path drops the error byte). Missing servos -> BusTimeout naming them."""
+        group = self.sdk.GroupSyncRead(self._port, self._packets, address, length)
+        for servo_id in ids:
+            group.addParam(servo_id)
+        what = f"sync read of servos {ids}"
+
+        def exchange() -> dict[int, Any]:
+            self._check(group.txPacket(), what)
+            replies: dict[int, Any] = {}
+            pending = list(ids)
+            while pending:
+                rx, result = self._receive()
+                if result == self.sdk.COMM_RX_TIMEOUT:
+                    break
+                self._check(result, what)
+                servo_id = self._reply_id(rx)
+                if servo_id not in pending:
+                    raise self._corrupt(f"{what}: unexpected reply from servo {servo_id}")
+                del pending[: pending.index(servo_id) + 1]  # servos skipped before it stayed silent
+                replies[servo_id] = self._unpack(rx, servo_id, length, f"servo {servo_id} state")
+            return replies
+
+        replies = self._sdk(exchange)
+        missing = [i for i in ids if i not in replies]
+        if missing:
+            self._dirty = True
+            raise BusTimeout(f"{what}: servo(s) {missing} did not answer within {self._port.timeout_ms:g} ms")
+        return replies
