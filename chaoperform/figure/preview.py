@@ -44,6 +44,9 @@ class FigureRenderer:
         m = self.model
         m.vis.global_.offwidth = max(m.vis.global_.offwidth, width)
         m.vis.global_.offheight = max(m.vis.global_.offheight, height)
+        m.vis.quality.offsamples = 0  # no multisampling: 2x the frame rate on a software renderer
+        m.vis.headlight.ambient[:] = 0.35
+        m.vis.headlight.diffuse[:] = 0.6
         self.renderer = mujoco.Renderer(m, height, width)
         flags = self.renderer.scene.flags
         flags[mujoco.mjtRndFlag.mjRND_SHADOW] = False
@@ -153,9 +156,9 @@ def render_angles(
     return out
 
 
-def _label(img: np.ndarray, text: str) -> np.ndarray:
+def _label(img: np.ndarray, text: str, at: tuple[int, int] = (4, 2)) -> np.ndarray:
     pil = Image.fromarray(img)
-    ImageDraw.Draw(pil).text((4, 2), text, fill=(20, 20, 20))
+    ImageDraw.Draw(pil).text(at, text, fill=(255, 255, 255), stroke_width=1, stroke_fill=(0, 0, 0))
     return np.asarray(pil)
 
 
@@ -175,9 +178,7 @@ def _write(out: Path, frames: list[np.ndarray], fps: float, times: list[float]) 
         cols = min(SHEET_COLUMNS, len(frames))
         sheet = Image.new("RGB", (cols * w, -(-len(frames) // cols) * h), "white")
         for i, (f, t) in enumerate(zip(frames, times)):
-            tile = Image.fromarray(f)
-            ImageDraw.Draw(tile).text((4, h - 14), f"t = {t:.2f} s", fill=(20, 20, 20))
-            sheet.paste(tile, ((i % cols) * w, (i // cols) * h))
+            sheet.paste(Image.fromarray(_label(f, f"t = {t:.2f} s", (4, h - 14))), ((i % cols) * w, (i // cols) * h))
         sheet.save(out)
 
 
