@@ -82,20 +82,23 @@ def test_torque_on_holds_the_present_position(emu, bus):
 
 def test_raw_sdk_returns_a_stale_reply_after_a_timeout_and_ours_does_not(emu):
     handler, packets = raw_sdk(emu.port)
-    emu.inject(Fault("late", 1, 60.0))     # after the SDK's 34 ms timeout
+    emu.inject(Fault("late", 1, 50.0))     # after the SDK's 34 ms timeout
     assert packets.read2ByteTxRx(handler, 1, 3)[1] == scs.COMM_RX_TIMEOUT   # Model_Number, reply late
     emu.clear_faults()
+    time.sleep(0.03)                                                          # the late reply lands
     value, result, _ = packets.read2ByteTxRx(handler, 1, 56)                  # Present_Position
     assert result == scs.COMM_SUCCESS and value == 777                        # the stale Model_Number
     handler.closePort()
 
     with FeetechBus(emu.port, timeout_ms=TIMEOUT_MS) as ours:
-        emu.inject(Fault("late", 1, 1.5 * TIMEOUT_MS))
-        with pytest.raises(BusTimeout):
-            ours.read_register(1, "Model_Number")
-        emu.clear_faults()
-        assert ours.read_register(1, "Present_Position") == 2048
-        assert ours.read_register(1, "Model_Number") == 777
+        for pause in (0.03, 0.0):          # late reply already waiting / still on its way
+            emu.inject(Fault("late", 1, 1.5 * TIMEOUT_MS))
+            with pytest.raises(BusTimeout):
+                ours.read_register(1, "Model_Number")
+            emu.clear_faults()
+            time.sleep(pause)
+            assert ours.read_register(1, "Present_Position") == 2048
+            assert ours.read_register(1, "Model_Number") == 777
 
 
 def test_dropped_replies(emu, bus):
@@ -248,3 +251,13 @@ def test_scs_big_endian_next_to_sts_in_one_process(emu):
             scs_bus.write_goals({1: 700})
             time.sleep(0.3)
             assert scs_bus.read_state([1])[1].position == 700
+
+
+def test_open_bus_feetech(emu):
+    from chaoperform.buses import open_bus
+    from chaoperform.errors import InputError
+
+    with open_bus("feetech", None, port=emu.port, timeout_ms=TIMEOUT_MS) as ours:
+        assert ours.ping(2).model_name == "STS3215"
+    with pytest.raises(InputError, match="baud"):
+        open_bus("feetech", None, port=emu.port, baud=2_000_000)

@@ -17,17 +17,20 @@ GOALS = [{1: 2048 + 40 * k, 2: 2048 - 25 * k} for k in range(12)]
 STEP_S = 0.02
 
 
-def goal_writes(emu) -> list[dict[int, int]]:
-    """Goal_Position writes the emulated servos received, one dict per SYNC_WRITE."""
+def goal_writes(emu, expected: int = len(GOALS)) -> list[dict[int, int]]:
+    """Goal_Position writes the emulated servos received, one dict per SYNC_WRITE (waits for bytes in flight)."""
+    deadline = time.monotonic() + 1.0
+    while len(sync_write_times(emu)) < expected and time.monotonic() < deadline:
+        time.sleep(0.01)
     out = []
-    for event in emu.events:
+    for event in list(emu.events):
         if event.get("instruction") == "SYNC_WRITE":
             out.append({w["id"]: w["value"] for w in event["writes"] if w["register"] == "Goal_Position"})
     return out
 
 
 def sync_write_times(emu) -> list[float]:
-    return [e["t"] for e in emu.events if e.get("instruction") == "SYNC_WRITE"]
+    return [e["t"] for e in list(emu.events) if e.get("instruction") == "SYNC_WRITE"]
 
 
 def record_show(path, port) -> None:

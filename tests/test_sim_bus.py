@@ -126,3 +126,15 @@ def test_replaying_a_show_log_into_the_sim_reproduces_the_goals(figure, tmp_path
         assert replay(path, bus, speed=4.0) == 1 + len(sequence)
         bus.advance(0.5)
         assert abs(bus.read_state([pan])[pan].position - sequence[-1]) <= 4
+
+
+def test_open_bus_builds_the_sim_and_a_dry_run(figure, tmp_path):
+    from chaoperform.buses import open_bus
+
+    with open_bus("sim", figure, realtime=False) as sim:
+        assert isinstance(sim, SimBus) and sim.read_state([3])[3].position == figure.to_ticks(figure.safe_pose)[2]
+    with open_bus("record", figure, path=tmp_path / "dry.jsonl") as dry:
+        assert dry.read_state([4])[4].position == figure.to_ticks(figure.safe_pose)[3]
+    with open_bus("record", figure, path=tmp_path / "sim.jsonl", inner="sim", realtime=False) as recorded:
+        recorded.write_goals({1: 2100})
+    assert '"inner": "sim"' in (tmp_path / "sim.jsonl").read_text()

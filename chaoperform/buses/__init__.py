@@ -22,8 +22,46 @@ def _dynamixel(figure: Any, port: str, baud: int, options: dict[str, Any]) -> Bu
     return DynamixelBus(port, baud, **options)
 
 
+def _feetech(figure: Any, port: str, baud: int, options: dict[str, Any]) -> Bus:
+    from chaoperform.buses.feetech import FeetechBus
+
+    if figure is not None:
+        options.setdefault("model", figure.bus.model)
+    bus = FeetechBus(port, baud, **options)
+    if figure is not None and figure.bus.protocol != bus.table.protocol:
+        raise InputError(figure.path, "bus.protocol", f"{bus.spec.name} servos speak protocol {bus.table.protocol:g} "
+                         f"(0 = STS, 1 = SCS), not {figure.bus.protocol:g}")
+    return bus
+
+
+def _sim(figure: Any, port: str, baud: int, options: dict[str, Any]) -> Bus:
+    from chaoperform.buses.sim import SimBus
+
+    if figure is None:
+        raise InputError("bus", "figure", "the simulated bus needs a figure (its MuJoCo model)")
+    return SimBus(figure, **options)
+
+
+def _record(figure: Any, port: str, baud: int, options: dict[str, Any]) -> Bus:
+    """options: path (the log), inner (a bus kind to record, e.g. "feetech"; None = a dry run)."""
+    from chaoperform.buses.record import RecordBus
+
+    if "path" not in options:
+        raise InputError("bus", "path", "the record bus needs a log path")
+    path, inner = options.pop("path"), options.pop("inner", None)
+    initial = None
+    if figure is not None:
+        initial = {s.id: int(t) for s, t in zip(figure.servos, figure.to_ticks(figure.safe_pose))}
+    if inner is None:
+        return RecordBus(None, path, initial=initial)
+    if inner not in BUILDERS or inner == "record":
+        raise InputError("bus", "inner", f"cannot record a {inner!r} bus; choose from {', '.join(sorted(BUILDERS))}")
+    return RecordBus(BUILDERS[inner](figure, port, baud, options), path, initial=initial)
+
+
 # kind -> builder(figure, port, baud, options); other back ends register here.
-BUILDERS: dict[str, Callable[[Any, str, int, dict[str, Any]], Bus]] = {"dynamixel": _dynamixel}
+BUILDERS: dict[str, Callable[[Any, str, int, dict[str, Any]], Bus]] = {
+    "dynamixel": _dynamixel, "feetech": _feetech, "sim": _sim, "record": _record}
 DEFAULT_BAUD = 1_000_000
 
 
@@ -37,7 +75,7 @@ def open_bus(kind: str | None, figure: Any, port: str | None = None, baud: int |
     if kind not in BUILDERS:
         raise InputError("bus", "kind", f"unknown bus {kind!r}; choose from {', '.join(sorted(BUILDERS))}")
     port = port or (figure.bus.port if figure is not None else "")
-    if not port and kind != "sim":
+    if not port and kind != "sim" and not (kind == "record" and options.get("inner") in (None, "sim")):
         raise InputError("bus", "port", "no serial port given: pass --port (e.g. /dev/ttyUSB0)")
     baud = baud or (figure.bus.baud if figure is not None else DEFAULT_BAUD)
     bus = BUILDERS[kind](figure, port, baud, dict(options))

@@ -185,6 +185,8 @@ def read_records(path: str | Path) -> Iterator[dict[str, Any]]:
             if number == len(lines):  # a line cut short by a crash: everything before it is good
                 return
             raise InputError(path, f"line {number}", f"not JSON ({err.msg})") from None
+        if not isinstance(record, dict):
+            raise InputError(path, f"line {number}", "each line must be a JSON object")
         if number == 1 and record.get("format") != FORMAT:
             raise InputError(path, "line 1", f"not a chaoperform bus log (expected format {FORMAT!r})")
         if not isinstance(record.get("t"), (int, float)) or not isinstance(record.get("op"), str):

@@ -12,9 +12,10 @@ EEPROM (below 40) is writable only with torque off, and a write survives `power_
 from __future__ import annotations
 
 from collections.abc import Iterable
+from pathlib import Path
 
 from chaoperform.buses.control_table import ControlTable, ModelSpec
-from chaoperform.buses.emulators.pty import Codec, EmulatedBus, EmulatedServo, Fault, Instruction, Reply
+from chaoperform.buses.emulators.pty import Codec, EmulatedBus, EmulatedServo, Instruction, Reply
 from chaoperform.buses.feetech import codec
 from chaoperform.buses.feetech.codec import BROADCAST_ID
 from chaoperform.buses.feetech.codec import Instruction as Op
@@ -137,13 +138,7 @@ class FeetechCodec(Codec):
         return []
 
 
-def feetech_bus(servos: Iterable[tuple[int, str]], *, faults: Iterable[Fault] = (), **options) -> EmulatedBus:
-    """An emulated Feetech chain: (id, model name) pairs, e.g. [(1, "STS3215"), (2, "STS3215")]."""
-    members = []
-    for servo_id, model in servos:
-        table, spec = lookup(model)
-        members.append(FeetechServo(servo_id, table, spec))
-    bus = EmulatedBus(FeetechCodec(), members, **options)
-    for fault in faults:
-        bus.inject(fault)
-    return bus
+def feetech_bus(servos: Iterable[tuple[int, str]], *, record: str | Path | None = None, seed: int = 0) -> EmulatedBus:
+    """An emulated Feetech chain of (id, model name) servos, e.g. [(1, "STS3215"), (2, "STS3215")]."""
+    return EmulatedBus(FeetechCodec(), [FeetechServo(servo_id, *lookup(model)) for servo_id, model in servos],
+                       record=record, seed=seed)
