@@ -1,0 +1,53 @@
+"""Smooth the abrupt transitions of a variation through a corpus of the same genre.
+
+Every transition of the variation is judged against the corpus: it is legal when the two postures
+are alike, or when the corpus goes from one to the other within one beat (the source's keyframe
+period). An abrupt transition is bridged with corpus postures along the shortest corpus path
+(--method path; --weights nll prefers the most probable path), or joint by joint from the pelvis
+down (--method jointwise). Each inserted posture is marked in the record with its corpus file and
+frame and status "pending": review them with `chaoperform edit`. A transition that cannot be bridged
+is flagged with its reason and falls back to --fallback (hold or slerp), never silently.
+
+Corpus graphs are cached (~/.cache/chaoperform or $CHAOPERFORM_CACHE), so the next run starts fast.
+
+Examples:
+  chaoperform smooth v.json --corpus data/cmu_salsa/ --out v_smooth.json --bvh v_smooth.bvh
+  chaoperform smooth v.json --corpus ../shared/data/bandai/*kick*.bvh ../shared/data/bandai/*punch*.bvh \\
+      --method jointwise --temperature 0.5 --seed 3 --out v_smooth.json
+  chaoperform smooth v.json --corpus martial=takes/fight/ --corpus dance=takes/dance/ --mix 0.7 0.3 --out m.json
+"""
+
+from __future__ import annotations
+
+import argparse
+
+from chaoperform.corpus import options
+
+NAME = "smooth"
+HELP = "bridge a variation's abrupt transitions with corpus postures (record + optional BVH)"
+
+
+def configure(parser: argparse.ArgumentParser) -> None:
+    parser.add_argument("record", metavar="RECORD.json", help="a variation record written by `chaoperform vary`")
+    options.add_arguments(parser, required=True)
+    parser.add_argument("--seed", type=int, default=0, metavar="S", help="seed of the path draws (0)")
+    parser.add_argument("--out", required=True, metavar="OUT.json", help="smoothed record to write")
+    parser.add_argument("--bvh", metavar="OUT.bvh", help="also write the smoothed variation as BVH")
+
+
+def run(args: argparse.Namespace) -> int:
+    from chaoperform.chaos.record import load_record, save_record
+    from chaoperform.corpus.render import render
+    from chaoperform.motion.bvh import write_bvh
+    from chaoperform.motion.io import load_motion
+
+    record = load_record(args.record)
+    source = load_motion(options.resolve_source(record, args.record))
+    smoothed = options.smooth_from_args(record, source, args)
+    save_record(smoothed, args.out)
+    if args.bvh:
+        write_bvh(render(source, smoothed), args.bvh)
+    m = smoothed["smoothing"]["metrics"]
+    print(f"{args.out}: {len(smoothed['postures'])} postures ({m['insertions']} inserted, {m['flagged']} transitions "
+          f"flagged); legal {m['legal_before']:.3f} -> {m['legal_after']:.3f}" + (f"; BVH {args.bvh}" if args.bvh else ""))
+    return 0

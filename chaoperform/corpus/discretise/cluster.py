@@ -1,0 +1,97 @@
+"""Automatic clustering of corpus frames by the weighted geodesic distance D (see corpus/posture.py).
+
+threshold mode (default): leader clustering in time order. A run of frames stays with its state while
+within ``threshold`` of the state's exemplar (checked a block of frames at a time, vectorised); the
+first frame out of reach joins the nearest existing state within the threshold or founds a new one.
+Every frame is therefore within the threshold of its state's exemplar, and the cost is one vectorised
+check per run, not per frame.
+
+k mode: k-center (farthest-point) clustering: k exemplars spread evenly over the postures actually
+danced, rare extreme postures included; each frame goes to its nearest exemplar. Cost O(k F J).
+"""
+
+from __future__ import annotations
+
+import math
+
+import numpy as np
+
+from chaoperform.corpus.discretise.base import Symbols
+from chaoperform.corpus.posture import distance_sq, nearest
+from chaoperform.errors import InputError
+from chaoperform.motion.skeleton import Skeleton
+
+DEFAULT_THRESHOLD_DEG = 12.0
+
+
+class Cluster:
+    kind = "cluster"
+
+    def __init__(self, threshold_deg: float | None = DEFAULT_THRESHOLD_DEG, k: int | None = None) -> None:
+        if k is not None and k < 1:
+            raise InputError("--k", None, f"must be at least 1 state, got {k}")
+        if k is None and not (threshold_deg and threshold_deg > 0 and math.isfinite(threshold_deg)):
+            raise InputError("--threshold", None, f"must be a positive angle in degrees, got {threshold_deg}")
+        self.threshold_deg = None if k is not None else float(threshold_deg)
+        self.k = k
+
+    def params(self) -> dict:
+        return {"kind": self.kind, "threshold_deg": self.threshold_deg, "k": self.k}
+
+    def fit(self, feats: np.ndarray, weights: np.ndarray, skeleton: Skeleton) -> Symbols:
+        if self.k is not None:
+            exemplars, labels = k_center(feats, weights, self.k)
+        else:
+            exemplars, labels = leader(feats, weights, math.radians(self.threshold_deg))
+        return Symbols(labels, exemplars, feats[exemplars], [f"s{i}" for i in range(len(exemplars))])
+
+
+def leader(feats: np.ndarray, weights: np.ndarray, threshold: float) -> tuple[np.ndarray, np.ndarray]:
+    """Leader clustering in time order (see module doc): exemplar frame per state, label per frame."""
+    n = len(feats)
+    limit = threshold * threshold
+    labels = np.empty(n, dtype=np.int64)
+    centers = np.empty((min(n, 1024),) + feats.shape[1:])
+    exemplars: list[int] = []
+    f = 0
+    while f < n:
+        state = -1
+        if exemplars:
+            d2 = distance_sq(centers[:len(exemplars)], feats[f], weights)
+            best = int(np.argmin(d2))
+            if d2[best] <= limit:
+                state = best
+        if state < 0:
+            state = len(exemplars)
+            if state == len(centers):
+                centers = np.concatenate([centers, np.empty_like(centers)])
+            centers[state] = feats[f]
+            exemplars.append(f)
+        end, block = f + 1, 8
+        while end < n:
+            far = np.flatnonzero(distance_sq(feats[end:end + block], centers[state], weights) > limit)
+            if far.size:
+                end += int(far[0])
+                break
+            end += block
+            block *= 2
+        end = min(end, n)
+        labels[f:end] = state
+        f = end
+    return np.array(exemplars, dtype=np.int64), labels
+
+
+def k_center(feats: np.ndarray, weights: np.ndarray, k: int) -> tuple[np.ndarray, np.ndarray]:
+    """Farthest-point k-center clustering starting from frame 0: exemplar frames and labels."""
+    k = min(k, len(feats))
+    exemplars = [0]
+    best = distance_sq(feats, feats[0], weights)
+    for _ in range(k - 1):
+        far = int(np.argmax(best))
+        if best[far] <= 0.0:
+            break
+        exemplars.append(far)
+        best = np.minimum(best, distance_sq(feats, feats[far], weights))
+    ex = np.array(exemplars, dtype=np.int64)
+    labels, _ = nearest(feats, feats[ex], weights)
+    return ex, labels

@@ -1,0 +1,223 @@
+"""The Smoother: judges each transition of a variation against the corpus and bridges abrupt ones.
+
+One transition at a time (the live runtime calls ``bridge(prev, next)`` per beat): keyframes prev and
+next are matched to their nearest corpus states; the transition is legal when both are one state or
+a corpus edge apart (and, with a speed check, when the figure can make it in one period). Otherwise:
+
+- method "path": the least-cost corpus path between the two states, by bidirectional Dijkstra,
+  costs in hops (--weights none) or -log-likelihood (--weights nll, see graph.py). With a
+  temperature T > 0, one of the k best simple paths is drawn with probability ~ exp(-(cost - best)/T)
+  from the Smoother's seeded generator (same seed, same calls: same show).
+- method "jointwise": per-joint chains conditioned on the parent's transition (see jointwise.py).
+
+A bridge has at most ``max_bridge`` inserted postures. When none exists the transition is flagged
+with its reason and falls back: "hold" (no posture inserted; a runtime holds the previous posture a
+beat before moving) or "slerp" (plain interpolation); never silently.
+"""
+
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass, field
+from itertools import islice
+
+import networkx as nx
+import numpy as np
+
+from chaoperform.corpus.legality import SpeedCheck
+from chaoperform.corpus.model import CorpusModel
+from chaoperform.corpus.placement import Placement
+from chaoperform.corpus.posture import features, nearest
+from chaoperform.errors import InputError
+from chaoperform.motion.motion import Motion
+
+METHODS = ("path", "jointwise")
+WEIGHTS = ("none", "nll")
+FALLBACKS = ("hold", "slerp")
+
+
+@dataclass
+class Options:
+    method: str = "path"
+    weights: str = "nll"
+    temperature: float = 0.0
+    k: int = 5
+    max_bridge: int = 8
+    seed: int = 0
+    fallback: str = "hold"
+    match_limit_deg: float = 45.0
+
+    def __post_init__(self) -> None:
+        checks = [(self.method in METHODS, "--method", f"use one of {', '.join(METHODS)}, got {self.method!r}"),
+                  (self.weights in WEIGHTS, "--weights", f"use one of {', '.join(WEIGHTS)}, got {self.weights!r}"),
+                  (self.fallback in FALLBACKS, "--fallback", f"use one of {', '.join(FALLBACKS)}, got {self.fallback!r}"),
+                  (self.temperature >= 0 and math.isfinite(self.temperature), "--temperature",
+                   f"must be a number >= 0, got {self.temperature}"),
+                  (self.k >= 1, "--k-paths", f"must be at least 1, got {self.k}"),
+                  (self.max_bridge >= 1, "--max-bridge", f"must be at least 1 posture, got {self.max_bridge}"),
+                  (self.match_limit_deg > 0, "--match-limit", f"must be a positive angle, got {self.match_limit_deg}")]
+        for ok, option, message in checks:
+            if not ok:
+                raise InputError(option, None, message)
+
+
+@dataclass
+class BridgePosture:
+    """An inserted posture: local rotations (J, 4) and translations (J, 3), its corpus file and frame."""
+
+    rotations: np.ndarray
+    translations: np.ndarray
+    file: str
+    frame: int
+    method: str
+    state: int
+    distance_deg: float = 0.0  # joint-wise: how far the composed posture is from that corpus frame
+
+
+@dataclass
+class Transition:
+    prev: int
+    next: int
+    legal: bool                      # before smoothing
+    reason: str | None               # why it is abrupt
+    postures: list[BridgePosture] = field(default_factory=list)
+    unresolved: str | None = None    # why no bridge could be made (then ``fallback`` applies)
+    fallback: str | None = None
+    cost: float | None = None
+    log_likelihood: float | None = None
+
+
+class Smoother:
+    """Bridges between keyframes of ``source`` (a Motion on the model's skeleton) through the corpus model."""
+
+    def __init__(self, model: CorpusModel, source: Motion, keyframe_frames, options: Options | None = None,
+                 genre_weights: list[float] | None = None, speed_check: SpeedCheck | None = None,
+                 period_s: float | None = None) -> None:
+        self.model = model
+        self.options = options or Options()
+        self.graph = model.posture_graph(genre_weights)
+        self.speed_check = speed_check
+        self.period = period_s or model.meta["step_s"]
+        frames = np.asarray(keyframe_frames, dtype=int)
+        keys = source.select(frames)
+        self.key_rot = keys.rotations
+        self.key_feats = features(keys)
+        self.states, dist = nearest(self.key_feats, model.centers, model.weights)
+        self.match_deg = np.degrees(dist)
+        self.placement = Placement(source, frames)
+        self.rng = np.random.default_rng(self.options.seed)
+        self._paths: dict[tuple[int, int], list[tuple[list[int], float]]] = {}
+        self.joints = None
+        if self.options.method == "jointwise":
+            self.joints = model.joint_model()
+            self.joint_states = np.array([self.joints.assign(f) for f in self.key_feats])
+            self.modelled = np.array(self.joints.order)
+
+    # -- legality ---------------------------------------------------------------------------------
+    def judge(self, prev: int, nxt: int) -> str | None:
+        """Why the transition prev -> next is abrupt, or None when it is legal."""
+        for k in (prev, nxt):
+            if self.match_deg[k] > self.options.match_limit_deg:
+                return f"keyframe {k} is {self.match_deg[k]:.0f} deg from the nearest corpus posture"
+        a, b = int(self.states[prev]), int(self.states[nxt])
+        if not self.graph.legal(a, b):
+            return f"no corpus succession from posture {a} to {b} within one beat"
+        if self.speed_check is not None:
+            return self.speed_check(self.key_rot[prev], self.key_rot[nxt], self.period)
+        return None
+
+    def bridge(self, prev: int, nxt: int) -> list[BridgePosture]:
+        """The postures to insert between keyframes prev and next (empty when legal or unbridgeable)."""
+        return self.transition(prev, nxt).postures
+
+    def transition(self, prev: int, nxt: int) -> Transition:
+        reason = self.judge(prev, nxt)
+        result = Transition(prev, nxt, reason is None, reason)
+        if reason is None:
+            return result
+        if any(self.match_deg[k] > self.options.match_limit_deg for k in (prev, nxt)):
+            result.unresolved = reason
+        elif self.options.method == "jointwise":
+            self._jointwise(result)
+        else:
+            self._path(result)
+        if result.unresolved is None and self.speed_check is not None:
+            result.unresolved = self._too_fast(result)
+        if result.unresolved is not None:
+            result.fallback = self.options.fallback
+        return result
+
+    # -- whole-body paths -------------------------------------------------------------------------
+    def candidates(self, a: int, b: int) -> list[tuple[list[int], float]]:
+        """Up to k least-cost corpus paths a -> b within max_bridge insertions (cached per pair)."""
+        key = (a, b)
+        if key not in self._paths:
+            weight = "nll" if self.options.weights == "nll" else "hops"
+            limit = self.options.max_bridge + 2
+            found: list[tuple[list[int], float]] = []
+            try:
+                if self.options.temperature == 0 or self.options.k == 1:
+                    cost, path = nx.bidirectional_dijkstra(self.graph.graph, a, b, weight=weight)
+                    found = [(path, float(cost))] if len(path) <= limit else []
+                else:
+                    for path in islice(nx.shortest_simple_paths(self.graph.graph, a, b, weight=weight), self.options.k):
+                        if len(path) <= limit:
+                            found.append((path, float(nx.path_weight(self.graph.graph, path, weight))))
+            except nx.NetworkXNoPath:
+                found = []
+            self._paths[key] = found
+        return self._paths[key]
+
+    def _path(self, result: Transition) -> None:
+        a, b = int(self.states[result.prev]), int(self.states[result.next])
+        paths = self.candidates(a, b)
+        if not paths:
+            result.unresolved = (f"no corpus path from posture {a} to {b} within {self.options.max_bridge} "
+                                 "inserted postures")
+            return
+        choice = 0
+        if len(paths) > 1:
+            costs = np.array([c for _, c in paths])
+            p = np.exp(-(costs - costs.min()) / self.options.temperature)
+            choice = int(self.rng.choice(len(paths), p=p / p.sum()))
+        path, cost = paths[choice]
+        inner = path[1:-1]
+        result.cost = cost
+        result.log_likelihood = float(sum(np.log(self.graph.p(u, v)) for u, v in zip(path[:-1], path[1:])))
+        m = self.model
+        for n, s in enumerate(inner):
+            rot, trans = self.placement.place(m.ex_rot[s], m.ex_trans[s], result.prev, result.next, (n + 1) / len(path[1:]))
+            result.postures.append(self._posture(rot, trans, s, "path"))
+
+    def _posture(self, rot: np.ndarray, trans: np.ndarray, state: int, method: str, dist: float = 0.0) -> BridgePosture:
+        m = self.model
+        return BridgePosture(rot, trans, m.files[int(m.ex_file[state])], int(m.ex_frame[state]), method, int(state), dist)
+
+    # -- joint-wise -------------------------------------------------------------------------------
+    def _jointwise(self, result: Transition) -> None:
+        a, b = self.joint_states[result.prev], self.joint_states[result.next]
+        found = self.joints.bridge(a, b, self.options.max_bridge + 1)
+        if found is None:
+            result.unresolved = (f"no joint-wise corpus bridge within {self.options.max_bridge} inserted postures")
+            return
+        result.log_likelihood = found.log_likelihood
+        result.cost = -found.log_likelihood
+        m, centers = self.model, self.joints.tables.centers
+        steps = len(found.states) - 1
+        for t in range(1, steps):
+            feats = np.array(self.key_feats[result.prev], copy=True)
+            for j in self.modelled:
+                feats[j] = centers[j][found.states[t, j]]
+            base, dist = nearest(feats[None], m.ex_feats, m.weights)
+            s = int(base[0])
+            rot, trans = self.placement.place(m.ex_rot[s], m.ex_trans[s], result.prev, result.next, t / steps,
+                                              self.modelled, feats)
+            result.postures.append(self._posture(rot, trans, s, "jointwise", float(np.degrees(dist[0]))))
+
+    def _too_fast(self, result: Transition) -> str | None:
+        chain = [self.key_rot[result.prev]] + [p.rotations for p in result.postures] + [self.key_rot[result.next]]
+        for a, b in zip(chain[:-1], chain[1:]):
+            why = self.speed_check(a, b, self.period)
+            if why is not None:
+                return f"bridge still too fast: {why}"
+        return None

@@ -1,0 +1,95 @@
+"""Smoothing a variation record: every transition judged, abrupt ones bridged, all of it written down.
+
+Each inserted posture becomes a record entry
+    {"source_index": null, "inserted": true, "corpus": {"file": <path as given>, "frame": <int>},
+     "method": "path"|"jointwise", "status": "pending", "transition": <i>, "state": <corpus state>,
+     "posture": {"root": [x, y, z], "rotations": {joint: [x, y, z, w]}, ("translations": {...})}}
+("posture" is the placed posture, so a runtime can play it without the corpus). A transition that
+could not be bridged marks the posture it arrives at with "abrupt": {"reason", "fallback"}.
+The "smoothing" block holds the settings, one entry per original transition and the metrics.
+"""
+
+from __future__ import annotations
+
+import numpy as np
+
+from chaoperform.corpus.smoother import BridgePosture, Smoother
+from chaoperform.errors import InputError
+from chaoperform.motion.skeleton import Skeleton
+
+
+def posture_json(skeleton: Skeleton, rot: np.ndarray, trans: np.ndarray, with_translations: bool) -> dict:
+    root = skeleton.roots[0]
+    out = {"root": [round(float(v), 9) for v in trans[root]],
+           "rotations": {n: [round(float(v), 12) for v in rot[j]] for j, n in enumerate(skeleton.names)}}
+    if with_translations:
+        out["translations"] = {n: [round(float(v), 9) for v in trans[j]] for j, n in enumerate(skeleton.names)}
+    return out
+
+
+def inserted_entry(bp: BridgePosture, transition: int, skeleton: Skeleton, with_translations: bool) -> dict:
+    entry = {"source_index": None, "inserted": True, "corpus": {"file": bp.file, "frame": bp.frame},
+             "method": bp.method, "status": "pending", "transition": transition, "state": bp.state}
+    if bp.method == "jointwise":
+        entry["corpus_distance_deg"] = round(bp.distance_deg, 3)
+    entry["posture"] = posture_json(skeleton, bp.rotations, bp.translations, with_translations)
+    return entry
+
+
+def smooth_record(record: dict, smoother: Smoother, skeleton: Skeleton, with_translations: bool, settings: dict) -> dict:
+    """A new record: ``record``'s postures with bridges inserted, and a "smoothing" block."""
+    postures = record["postures"]
+    if any(p.get("inserted") for p in postures):
+        raise InputError("record", "postures", "already smoothed: smooth the unsmoothed variation (from `vary`) "
+                         "or edit this one with `chaoperform edit`")
+    seq = [int(p["source_index"]) for p in postures]
+    out = [dict(postures[0])]
+    transitions = []
+    for i, (a, b) in enumerate(zip(seq[:-1], seq[1:])):
+        tr = smoother.transition(a, b)
+        out += [inserted_entry(bp, i, skeleton, with_translations) for bp in tr.postures]
+        arriving = dict(postures[i + 1])
+        if tr.unresolved is not None:
+            arriving["abrupt"] = {"reason": tr.unresolved, "fallback": tr.fallback}
+        out.append(arriving)
+        transitions.append({
+            "from": a, "to": b, "legal": tr.legal, "reason": tr.reason, "inserted": len(tr.postures),
+            "resolved": tr.unresolved is None, "unresolved": tr.unresolved, "fallback": tr.fallback,
+            "cost": tr.cost, "log_likelihood": tr.log_likelihood,
+        })
+    smoothed = {**record, "postures": out}
+    smoothed["smoothing"] = {**settings, "transitions": transitions,
+                             "metrics": metrics(smoothed, smoother, transitions)}
+    return smoothed
+
+
+def state_sequence(record: dict, smoother: Smoother) -> list[int]:
+    """Corpus state of every playable posture (source keyframes by nearest state, insertions by their own)."""
+    return [int(smoother.states[p["source_index"]]) if p.get("source_index") is not None else int(p["state"])
+            for p in record["postures"] if p.get("status") != "discarded"]
+
+
+def mean_nll(states: list[int], smoother: Smoother) -> float | None:
+    moves = [(a, b) for a, b in zip(states[:-1], states[1:]) if a != b]
+    return float(np.mean([smoother.graph.nll(a, b) for a, b in moves])) if moves else None
+
+
+def metrics(record: dict, smoother: Smoother, transitions: list[dict]) -> dict:
+    """Legality before/after, insertions, mean -log-likelihood per transition vs the corpus's own."""
+    n = len(transitions)
+    lengths = [t["inserted"] for t in transitions if t["inserted"]]
+    before = [int(smoother.states[t["from"]]) for t in transitions]
+    before += [int(smoother.states[transitions[-1]["to"]])] if transitions else []
+    return {
+        "transitions": n,
+        "legal_before": sum(t["legal"] for t in transitions) / n if n else 1.0,
+        "legal_after": sum(t["resolved"] for t in transitions) / n if n else 1.0,
+        "flagged": sum(not t["resolved"] for t in transitions),
+        "bridges": len(lengths),
+        "insertions": int(sum(lengths)),
+        "mean_bridge_length": float(np.mean(lengths)) if lengths else 0.0,
+        "max_bridge_length": int(max(lengths)) if lengths else 0,
+        "nll_before": mean_nll(before, smoother),
+        "nll_after": mean_nll(state_sequence(record, smoother), smoother),
+        "nll_corpus": smoother.model.meta.get("corpus_nll"),
+    }
