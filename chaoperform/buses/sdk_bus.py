@@ -1,7 +1,8 @@
 """What the two vendor-SDK back ends share (dynamixel_sdk and scservo_sdk have the same PortHandler,
 GroupSync* and result-code shapes): the owner thread, open/close, bounded retries with a drain after each
 failure, result codes -> typed errors, value encoding from the control table, scan, torque, sync write and
-the collection of sync-read replies with our own id checks.
+the collection of sync-read replies with our own id checks. After any failure the input is drained until
+quiet (SETTLE_MS), so a late reply cannot pass for the next one's.
 
 A back end subclasses SdkBus and sets `sdk` (the SDK module), `port_class` (a CheckedPort subclass) and
 `table`; it implements `_make_packets()`, `_ping(id, timeout_ms, retries)`, `_read(id, name)`,
@@ -21,6 +22,10 @@ from chaoperform.buses.owner import OwnerThread
 from chaoperform.buses.serial_port import CheckedPort
 
 T = TypeVar("T")
+# After a failed exchange the line must stay quiet this long (or two timeouts) before the next request, so a
+# reply up to this late is dropped instead of being taken for the next request's (real servos answer within
+# their return delay; USB adapters add up to their latency timer, 16 ms by default).
+SETTLE_MS = 50.0
 
 
 class SdkBus(Bus):
@@ -29,9 +34,10 @@ class SdkBus(Bus):
     table: ControlTable
 
     def __init__(self, port: str, baud: int, *, timeout_ms: float, scan_timeout_ms: float, retries: int,
-                 call_timeout_s: float) -> None:
+                 call_timeout_s: float, settle_ms: float = SETTLE_MS) -> None:
         self.port_name, self.baud = port, baud
         self.timeout_ms, self.scan_timeout_ms, self.retries = timeout_ms, scan_timeout_ms, retries
+        self.settle_ms = settle_ms
         self._owner = OwnerThread(f"{self.kind} {port}", call_timeout_s)
         self._port: Any = None
         self._packets: Any = None
@@ -131,7 +137,7 @@ class SdkBus(Bus):
         if port is None:
             raise PortLost(f"{self.port_name}: bus is not open")
         if self._dirty:
-            port.drain(2 * port.timeout_ms / 1000.0)
+            port.drain(max(2 * port.timeout_ms, self.settle_ms) / 1000.0)
             self._dirty = False
         with self._sdk_guard():
             try:

@@ -8,8 +8,8 @@ decoded here from the control table. On top:
 - the port (buses/serial_port.py): exclusive open, select() instead of the SDK's busy-wait, monotonic packet
   timeout, PortLost/PortBusy, FTDI latency timer check;
 - bounded retries of timeouts and corrupt replies; after any failure the input is drained until quiet for
-  two timeouts, so a late reply is never taken for the next transaction's (the SDK's own flush happens
-  before the late bytes arrive);
+  settle_ms (50 ms) or two timeouts, so a late reply is not taken for the next transaction's (the SDK's own
+  flush happens before the late bytes arrive; a reply later than that could still pass if id and length match);
 - hardware errors: the alert bit of every reply (2.0) or the error bits (1.0), and a round-robin READ of
   Hardware Error Status (70) on each read_state(), decoded into names; a servo refusing an instruction
   raises CommandRejected;
@@ -28,7 +28,7 @@ from chaoperform.buses.base import BusTimeout, CommandRejected, HardwareError, S
 from chaoperform.buses.control_table import ModelSpec
 from chaoperform.buses.dynamixel import models
 from chaoperform.buses.dynamixel.protocol import CODES, ERR_ALERT
-from chaoperform.buses.sdk_bus import SdkBus
+from chaoperform.buses.sdk_bus import SETTLE_MS, SdkBus
 from chaoperform.buses.serial_port import DEFAULT_TIMEOUT_MS, CheckedPort
 from chaoperform.errors import InputError
 SDK_BAUDS = (9600, 19200, 38400, 57600, 115200, 230400, 460800, 500000, 576000, 921600, 1000000, 1152000,
@@ -51,7 +51,7 @@ class DynamixelBus(SdkBus):
     def __init__(self, port: str, baud: int = 1_000_000, protocol: float = 2.0, *,
                  models_by_id: Mapping[int, str] | None = None, model: str | None = None,
                  timeout_ms: float = DEFAULT_TIMEOUT_MS, scan_timeout_ms: float = 10.0, retries: int = 2,
-                 call_timeout_s: float = 5.0) -> None:
+                 call_timeout_s: float = 5.0, settle_ms: float = SETTLE_MS) -> None:
         if baud not in SDK_BAUDS:
             raise InputError(port, "baud", f"{baud} is not a Dynamixel baud rate; use one of {SDK_BAUDS}")
         if float(protocol) not in models.TABLE_FILES:
@@ -62,7 +62,7 @@ class DynamixelBus(SdkBus):
         self.default_model = self.table.model(model or models.DEFAULT_MODEL[self.protocol])
         self.models = {int(i): self.table.model(name) for i, name in (models_by_id or {}).items()}
         super().__init__(port, baud, timeout_ms=timeout_ms, scan_timeout_ms=scan_timeout_ms, retries=retries,
-                         call_timeout_s=call_timeout_s)
+                         call_timeout_s=call_timeout_s, settle_ms=settle_ms)
         self.hardware_errors: dict[int, int] = {}     # last known Hardware Error Status per id
         self.limits: dict[int, tuple[int, int]] = {}  # position limits read by configure(), goals clamp to them
         self.clamped = 0                              # goals clamped to those limits
