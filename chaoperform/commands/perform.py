@@ -1,0 +1,136 @@
+"""Perform a show live: an endless chaotic variation of a piece on a servo figure, under cue control.
+
+The show file (shows/NAME.toml) names the piece(s), the chaotic system, tempo, figure, bus and cues. The
+variation stream, corpus smoother and retargeter run ahead in a look-ahead buffer; a 100 Hz loop plans
+setpoints from the actual time, passes every one through the MuJoCo safety gate and hands it to the bus.
+
+Safety: soft start from the present positions; Ctrl-C, SIGTERM, the q key, /chaoperform/stop or a mapped MIDI
+note latch a stop: decelerate, go to the figure's safe pose, then hold or turn torque off per servo as the
+figure declares, and exit. Overheating or overload derate the tempo, then stop; a bus fault stops too.
+
+Cues over OSC (UDP, default 127.0.0.1:9000): /chaoperform/tempo f, /chaoperform/hold, /chaoperform/freeze,
+/chaoperform/resume, /chaoperform/perturb [f], /chaoperform/system s, /chaoperform/original,
+/chaoperform/piece s, /chaoperform/stop, /chaoperform/rearm. Keys when run in a terminal (h, f, r, o, p, y,
++/-, 1-9, q, a). MIDI when the show maps notes/CCs.
+
+With no options, shows/demo.toml runs on the simulated marionette for a short demo, then writes
+out/demo.log.jsonl (every setpoint, reading, cue and intervention) and a preview video out/demo.mp4.
+
+Examples:
+  chaoperform perform shows/demo.toml
+  chaoperform perform shows/salsa.toml --backend dynamixel --port /dev/ttyUSB0 --duration 300
+  chaoperform emulate dynamixel --figure marionette   # then: --backend dynamixel --port <printed pty>
+"""
+
+from __future__ import annotations
+
+import argparse
+from dataclasses import replace
+from pathlib import Path
+
+from chaoperform.chaos.systems import system_names
+from chaoperform.errors import InputError
+from chaoperform.live.cues.base import CueBoard, CueInput
+from chaoperform.live.cues.keyboard import KeyboardInput
+from chaoperform.live.cues.midi import MidiInput
+from chaoperform.live.cues.osc import OscInput
+from chaoperform.live.driver import PieceDriver
+from chaoperform.live.lookahead import Lookahead
+from chaoperform.live.runtime import Settings
+from chaoperform.live.session import Session, run_session
+from chaoperform.show import BACKENDS, Show, load_show
+
+NAME = "perform"
+HELP = "perform a show live on a servo figure (simulated by default), with OSC/MIDI/keyboard cues"
+
+
+def configure(parser: argparse.ArgumentParser) -> None:
+    parser.add_argument("show", help="show file, e.g. shows/demo.toml")
+    add_overrides(parser)
+    parser.add_argument("--duration", type=_duration, metavar="SECONDS",
+                        help="stop (safely) after this many seconds; 'endless' runs until stopped")
+    parser.add_argument("--osc-port", type=int, metavar="PORT", help="UDP port for OSC cues (0 = any free port)")
+    parser.add_argument("--no-osc", action="store_true", help="do not listen for OSC cues")
+
+
+def add_overrides(parser: argparse.ArgumentParser) -> None:
+    """Options perform and replay share."""
+    parser.add_argument("--backend", choices=BACKENDS, help="bus back end (default: the show's, sim in the demo)")
+    parser.add_argument("--port", help="serial port of the bus, e.g. /dev/ttyUSB0 or an emulator's pty")
+    parser.add_argument("--baud", type=int, help="baud rate (default: the figure's)")
+    parser.add_argument("--log", type=Path, metavar="FILE", help="JSON-lines log (default: the show's)")
+    parser.add_argument("--preview", type=Path, metavar="FILE", help="preview video .mp4/.gif/.png (default: the show's)")
+    parser.add_argument("--no-preview", action="store_true", help="do not render a preview after the show")
+
+
+def _duration(text: str) -> float | str:
+    if text == "endless":
+        return text
+    try:
+        value = float(text)
+    except ValueError:
+        raise argparse.ArgumentTypeError(f"{text!r}: give seconds (> 0) or 'endless'") from None
+    if not value > 0:
+        raise argparse.ArgumentTypeError(f"{text!r}: give seconds (> 0) or 'endless'")
+    return value
+
+
+def settings_for(show: Show, figure) -> Settings:
+    c, s = show.control, show.safety
+    return Settings(
+        rate_hz=c.rate_hz, spin_us=c.spin_us, realtime=c.realtime, state_every=c.state_every,
+        soft_start_speed=s.soft_start_speed, safe_pose_speed=s.safe_pose_speed, derate_tempo=s.derate_tempo,
+        rearm_window=s.rearm_window, stale_timeout=s.stale_timeout or figure.safety.stale_timeout,
+        duration=show.duration, thresholds=dict(s.thresholds),
+    )
+
+
+def session_for(show: Show, figure, args: argparse.Namespace, settings: Settings, title: str) -> Session:
+    backend = args.backend or show.bus.backend
+    if args.port and backend == "sim":
+        raise InputError("--port", None, "the simulated figure has no port: add --backend dynamixel or feetech")
+    if args.baud is not None and args.baud <= 0:
+        raise InputError("--baud", None, f"must be a positive baud rate, got {args.baud}")
+    preview = None if args.no_preview else (args.preview or show.preview)
+    if preview is not None and preview.suffix.lower() not in (".mp4", ".gif", ".png"):
+        raise InputError("--preview", None, f"{preview}: use an .mp4, .gif or .png file")
+    return Session(title, figure, backend, args.port or show.bus.port, args.baud or show.bus.baud,
+                   args.log or show.log, preview, settings)
+
+
+def run(args: argparse.Namespace) -> int:
+    from chaoperform.figure.definition import load_figure
+    from chaoperform.live.piece import load_pieces
+
+    show = load_show(args.show)
+    if args.duration is not None:
+        show = replace(show, duration=None if args.duration == "endless" else args.duration)
+    figure = load_figure(show.figure)
+    session = session_for(show, figure, args, settings_for(show, figure), show.title)
+    pieces = load_pieces(show, figure)
+    board = CueBoard()
+    inputs: list[CueInput] = []
+    if show.osc.enabled and not args.no_osc:
+        inputs.append(OscInput(board, show.tempo, show.osc.host, show.osc.port if args.osc_port is None else args.osc_port))
+    if show.midi.enabled:
+        inputs.append(MidiInput(board, show.midi, show.tempo, show.variation.cue_perturbation))
+    lookahead = Lookahead(pieces, show.opening, show.control.lookahead)
+    lookahead.start()
+    drivers: list[PieceDriver] = []
+
+    def make_driver(log) -> PieceDriver:
+        driver = PieceDriver(figure, lookahead, show.tempo, show.control.rate_hz, log, show.variation.system)
+        drivers.append(driver)
+        return driver
+
+    if show.keys and KeyboardInput.available():
+        inputs.append(KeyboardInput(board, list(show.pieces), system_names(),
+                                    tempo=lambda: drivers[0].tempo if drivers else show.tempo.value,
+                                    cue_perturbation=show.variation.cue_perturbation,
+                                    system=lambda: drivers[0].system if drivers else show.variation.system))
+    session.header = {"show": str(show.path), "pieces": {n: str(p.source) for n, p in show.pieces.items()},
+                      "opening": show.opening, "variation": {
+                          "system": show.variation.system, "perturbation": {n: p.perturbation for n, p in pieces.items()},
+                          "skip": show.variation.skip, "step": show.variation.step,
+                          "transient": show.variation.transient, "seed": show.variation.seed}}
+    return run_session(session, board, make_driver, inputs, cleanup=lookahead.close)

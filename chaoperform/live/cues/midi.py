@@ -1,0 +1,75 @@
+"""MIDI cues (mido): notes and controllers mapped in the show's [midi] table, plus MIDI Show Control.
+
+Note-on (velocity > 0) of a mapped note posts its cue ("hold", "piece salsa", ...). A mapped controller
+sweeps "tempo" over the show's tempo range or "perturb" from 0 to the show's cue perturbation (0 is
+ignored). MSC (F0 7F dev 02 fmt cmd ... F7): GO and RESUME resume, STOP freezes, ALL_OFF stops.
+`handle(message)` is the whole logic, so tests feed it bytes through mido.Parser without any MIDI port.
+"""
+
+from __future__ import annotations
+
+from chaoperform.errors import InputError
+from chaoperform.live.cues.base import CueBoard, make_cue
+from chaoperform.show import MidiSpec, TempoSpec
+
+MSC_COMMANDS = {0x01: "resume", 0x02: "freeze", 0x03: "resume", 0x08: "stop"}
+
+
+class MidiInput:
+    def __init__(self, board: CueBoard, spec: MidiSpec, tempo: TempoSpec, cue_perturbation: float) -> None:
+        self.board = board
+        self.spec = spec
+        self.tempo = tempo
+        self.cue_perturbation = cue_perturbation
+        self.port = None
+        self.description = f"MIDI {spec.input or '(first input)'}"
+
+    def handle(self, message) -> None:
+        """Post the cue a mido message maps to, if any."""
+        if self.spec.channel is not None and getattr(message, "channel", self.spec.channel - 1) != self.spec.channel - 1:
+            return
+        if message.type == "note_on" and message.velocity > 0 and message.note in self.spec.notes:
+            word, _, arg = self.spec.notes[message.note].partition(" ")
+            value = arg or (self.cue_perturbation if word == "perturb" else None)
+            self.board.post(make_cue(word, value, f"midi note {message.note}"))
+        elif message.type == "control_change" and message.control in self.spec.cc:
+            self._controller(self.spec.cc[message.control], message.value, f"midi cc {message.control}")
+        elif message.type == "sysex":
+            self._show_control(tuple(message.data))
+
+    def _controller(self, name: str, value: int, source: str) -> None:
+        fraction = value / 127.0
+        if name == "tempo":
+            lo, hi = self.tempo.range
+            self.board.post(make_cue("tempo", lo + fraction * (hi - lo), source))
+        elif value > 0:
+            self.board.post(make_cue("perturb", fraction * self.cue_perturbation, source))
+
+    def _show_control(self, data: tuple[int, ...]) -> None:
+        # data excludes F0/F7: 7F <device> 02 <format> <command> ...
+        if len(data) >= 5 and data[0] == 0x7F and data[2] == 0x02 and data[4] in MSC_COMMANDS:
+            self.board.post(make_cue(MSC_COMMANDS[data[4]], None, f"midi msc 0x{data[4]:02x}"))
+
+    def start(self) -> None:
+        import mido
+
+        try:
+            self.port = mido.open_input(self.spec.input or None, callback=self.handle)
+        except (OSError, ImportError, ModuleNotFoundError) as err:
+            names = _input_names()
+            raise InputError("midi.input", None, f"cannot open MIDI input {self.spec.input or '(default)'}: "
+                             f"{err}; inputs here: {', '.join(names) or 'none'} (or set midi.enabled = false)") from None
+        self.description = f"MIDI {self.port.name}"
+
+    def close(self) -> None:
+        if self.port is not None:
+            self.port.close()
+
+
+def _input_names() -> list[str]:
+    import mido
+
+    try:
+        return list(mido.get_input_names())
+    except (OSError, ImportError, ModuleNotFoundError):
+        return []

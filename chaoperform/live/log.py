@@ -1,0 +1,122 @@
+"""The show log: every setpoint, reading, keyframe, cue, intervention and event as JSON lines.
+
+Format `chaoperform.showlog/1`: the first line is a header (figure, servo names and ids, rate), then one
+object per line with `type` and `t` (seconds since the show's clock started). Lines are written by a writer
+thread and flushed one by one, so a crash loses at most what was still queued; the control loop only
+enqueues a tuple (no JSON work on the tick). `read_log` validates a log for `chaoperform replay`.
+"""
+
+from __future__ import annotations
+
+import json
+import queue
+import threading
+from collections.abc import Iterator
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+
+from chaoperform.errors import InputError
+
+FORMAT = "chaoperform.showlog/1"
+_DONE = object()
+
+
+class ShowLog:
+    """Append-only JSON-lines writer on its own thread."""
+
+    def __init__(self, path: str | Path, header: dict[str, Any]) -> None:
+        self.path = Path(path)
+        self.path.parent.mkdir(parents=True, exist_ok=True)
+        try:
+            self._file = self.path.open("w", encoding="utf-8")
+        except OSError as err:
+            raise InputError(self.path, None, f"cannot write the show log: {err.strerror}") from None
+        self._queue: queue.SimpleQueue = queue.SimpleQueue()
+        self.lines = 0
+        self._write({"type": "header", "format": FORMAT, **header})
+        self._thread = threading.Thread(target=self._run, name="showlog", daemon=True)
+        self._thread.start()
+
+    # --- producers (any thread) --------------------------------------------------------------------
+    def setpoint(self, t: float, tick: int, phase: str, angles: np.ndarray) -> None:
+        self._queue.put(("setpoint", t, tick, phase, angles))
+
+    def record(self, kind: str, t: float, **fields: Any) -> None:
+        self._queue.put((kind, t, fields))
+
+    def close(self) -> None:
+        self._queue.put(_DONE)
+        self._thread.join()
+        self._file.close()
+
+    # --- writer thread -----------------------------------------------------------------------------
+    def _run(self) -> None:
+        while (item := self._queue.get()) is not _DONE:
+            if item[0] == "setpoint":
+                _, t, tick, phase, angles = item
+                line = {"type": "setpoint", "t": round(t, 6), "tick": tick, "phase": phase,
+                        "angles": [round(float(a), 6) for a in angles]}
+            else:
+                kind, t, fields = item
+                line = {"type": kind, "t": round(t, 6), **fields}
+            self._write(line)
+
+    def _write(self, line: dict[str, Any]) -> None:
+        self._file.write(json.dumps(line, default=_plain) + "\n")
+        self._file.flush()
+        self.lines += 1
+
+
+def _plain(value: Any) -> Any:
+    if isinstance(value, np.ndarray):
+        return value.tolist()
+    if isinstance(value, np.generic):
+        return value.item()
+    if isinstance(value, (set, tuple)):
+        return list(value)
+    raise TypeError(f"cannot log {type(value).__name__}")
+
+
+def read_log(path: str | Path) -> tuple[dict[str, Any], Iterator[dict[str, Any]]]:
+    """The header and an iterator over the remaining records; InputError names the line of a bad one."""
+    path = Path(path)
+    try:
+        lines = path.read_text(encoding="utf-8").splitlines()
+    except FileNotFoundError:
+        raise InputError(path, None, "no such show log (perform writes one; see the show's log setting)") from None
+    except (OSError, UnicodeDecodeError) as err:
+        raise InputError(path, None, f"cannot read: {err}") from None
+    records = []
+    for number, text in enumerate(lines, 1):
+        if not text.strip():
+            continue
+        try:
+            item = json.loads(text)
+        except json.JSONDecodeError as err:
+            if number == len(lines):      # a crash may cut the last line: keep everything before it
+                break
+            raise InputError(path, f"line {number}", f"not JSON: {err.msg}") from None
+        if not isinstance(item, dict) or not isinstance(item.get("type"), str):
+            raise InputError(path, f"line {number}", "each line must be an object with a \"type\"")
+        records.append((number, item))
+    if not records or records[0][1].get("format") != FORMAT:
+        raise InputError(path, "line 1", f"not a show log: the first line must be a {FORMAT} header")
+    header = records[0][1]
+    for key in ("figure", "servos", "rate_hz"):
+        if key not in header:
+            raise InputError(path, f"line 1: {key}", "missing from the header")
+    n = len(header["servos"])
+
+    def body() -> Iterator[dict[str, Any]]:
+        for number, item in records[1:]:
+            if item["type"] == "setpoint":
+                angles = item.get("angles")
+                if not (isinstance(angles, list) and len(angles) == n
+                        and all(isinstance(a, (int, float)) and not isinstance(a, bool) for a in angles)):
+                    raise InputError(path, f"line {number}: angles", f"must be {n} numbers (one per servo)")
+                if not isinstance(item.get("t"), (int, float)):
+                    raise InputError(path, f"line {number}: t", "must be the time in seconds")
+            yield item
+    return header, body()

@@ -1,0 +1,111 @@
+"""One performance session, shared by `perform` and `replay`: bus, log, cue inputs, display, preview.
+
+The caller builds the driver; everything around it is the same for a live variation and for a replayed log:
+open the bus (typed errors become one line and exit 1), write the log header, start the cue inputs, run the
+runtime under the live status, close everything in reverse order whatever happens, print the summary and
+render the preview from the setpoints that went to the bus.
+"""
+
+from __future__ import annotations
+
+import sys
+from collections.abc import Callable
+from dataclasses import asdict, dataclass, field
+from datetime import datetime, timezone
+from pathlib import Path
+
+import numpy as np
+
+from chaoperform.buses import open_bus
+from chaoperform.buses.base import BusError
+from chaoperform.live.cues.base import CueBoard, CueInput
+from chaoperform.live.display import LiveStatus, print_summary
+from chaoperform.live.log import ShowLog
+from chaoperform.live.runtime import Driver, Runtime, Settings, Summary
+
+
+@dataclass
+class Session:
+    title: str
+    figure: object
+    backend: str
+    port: str | None
+    baud: int | None
+    log_path: Path
+    preview: Path | None
+    settings: Settings
+    header: dict = field(default_factory=dict)
+
+
+def bus_options(backend: str, log_path: Path, port: str | None) -> dict:
+    """Back-end options: the record back end logs beside the show log (a dry run, or wrapping --port's bus)."""
+    if backend == "record":
+        return {"path": str(log_path.with_suffix(".bus.jsonl")), "inner": "dynamixel" if port else None}
+    return {}
+
+
+def run_session(session: Session, board: CueBoard, make_driver: Callable[[ShowLog], Driver],
+                inputs: list[CueInput], cleanup: Callable[[], None] = lambda: None) -> int:
+    """Perform; returns the exit code (0, or 1 after a bus fault)."""
+    figure = session.figure
+    try:
+        bus = open_bus(session.backend, figure, session.port, session.baud,
+                       **bus_options(session.backend, session.log_path, session.port))
+    except BusError as err:
+        cleanup()
+        print(f"chaoperform: bus error: {type(err).__name__}: {err} (check --port, power and wiring)", file=sys.stderr)
+        return 1
+    header = {
+        "title": session.title, "figure": figure.name, "servos": list(figure.names),
+        "ids": [int(i) for i in figure.ids], "rate_hz": session.settings.rate_hz, "backend": session.backend,
+        "port": session.port, "started": datetime.now(timezone.utc).isoformat(timespec="seconds"),
+        "settings": asdict(session.settings), **session.header,
+    }
+    log = ShowLog(session.log_path, header)
+    started: list[CueInput] = []
+    summary: Summary | None = None
+    try:
+        driver = make_driver(log)
+        runtime = Runtime(figure, bus, driver, board, log, session.settings)
+        for cue_input in inputs:
+            cue_input.start()
+            started.append(cue_input)
+        descriptions = [i.description for i in started]
+        print(f"performing {session.title!r} on {figure.name} via {session.backend}"
+              f"{' ' + session.port if session.port else ''}; cues: {', '.join(descriptions) or 'none'}; "
+              f"Ctrl-C stops safely", flush=True)
+        with LiveStatus(runtime, session.title, descriptions):
+            summary = runtime.run()
+    except BusError as err:
+        print(f"chaoperform: bus error: {type(err).__name__}: {err} (check --port, power and wiring)", file=sys.stderr)
+        return 1
+    finally:
+        for cue_input in reversed(started):
+            cue_input.close()
+        cleanup()
+        if summary is not None:
+            log.record("summary", summary.phase_times.get("stopped", 0.0), **asdict(summary))
+        log.close()
+        bus.close()
+    preview = _preview(session, runtime) if session.preview is not None else "off (--no-preview)"
+    print_summary(summary, session.title, str(session.log_path), preview)
+    return 1 if summary.fault else 0
+
+
+def _preview(session: Session, runtime: Runtime) -> str:
+    """Render what went to the bus; a machine that cannot render offscreen gets one line, not a failure."""
+    kept = list(runtime.keep)
+    if len(kept) < 2:
+        return "nothing to render"
+    angles = np.array([k[1] for k in kept])
+    tint = np.array([k[2] for k in kept])
+    try:
+        from chaoperform.figure.preview import render_angles
+
+        out = render_angles(session.figure, angles, session.preview, tint, rate_hz=session.settings.rate_hz,
+                            fps=25.0, progress=sys.stdout.isatty())
+    except Exception as err:  # noqa: BLE001 - no EGL/ffmpeg here must not fail a show that ran
+        line = f"skipped: cannot render offscreen here ({type(err).__name__}: {str(err).splitlines()[0] if str(err) else ''})"
+        print(f"chaoperform: preview {line}", file=sys.stderr)
+        return line
+    return str(out)

@@ -1,0 +1,426 @@
+"""Show files (shows/NAME.toml): what to perform, on which figure and bus, at what tempo, with which cues.
+
+Loaded with tomllib and validated completely before anything moves: an unknown key, a wrong type or an
+out-of-range value is an InputError naming the key (`section.key`), so the CLI prints one line and exits 2.
+Source pieces and corpora are relative to the show file; the log and preview are relative to the current
+directory (outputs land where the performer runs the command).
+"""
+
+from __future__ import annotations
+
+import math
+import tomllib
+from collections.abc import Callable, Mapping
+from dataclasses import dataclass, field
+from pathlib import Path
+from typing import Any
+
+from chaoperform.errors import InputError
+
+BACKENDS = ("sim", "dynamixel", "feetech", "record")
+SMOOTHING = ("path", "jointwise", "none")
+# Cue names a MIDI note, a key or an OSC address can trigger; "piece NAME" and "system NAME" take a word.
+CUES = ("tempo", "hold", "freeze", "resume", "perturb", "system", "original", "piece", "stop", "rearm")
+# CC-driven cues take the controller value 0..127 mapped onto a range.
+CC_CUES = ("tempo", "perturb")
+
+
+@dataclass(frozen=True)
+class PieceSpec:
+    name: str
+    source: Path
+    keyframes: str = "auto"
+    corpus: tuple[Path, ...] = ()
+    smoothing: str = "path"
+    attribution: str = ""
+
+
+@dataclass(frozen=True)
+class VariationSpec:
+    system: str = "lorenz"
+    params: Mapping[str, float] = field(default_factory=dict)
+    perturbation: float | tuple[float, ...] = 1e-3
+    faithful_for: float | None = None
+    skip: int = 8
+    step: float = 0.01
+    transient: int = 1000
+    seed: int = 0
+    cue_perturbation: float = 0.05   # size of a /perturb with no argument, and the top of a perturb CC
+
+
+@dataclass(frozen=True)
+class TempoSpec:
+    value: float                      # in `unit`
+    unit: str                         # "kpm" (keyframes per minute) or "bpm"
+    beats_per_keyframe: float = 1.0
+    range: tuple[float, float] = (10.0, 240.0)   # what a fader / CC sweeps, in `unit`
+
+    def to_kpm(self, value: float) -> float:
+        """A tempo in the show's unit -> keyframes per minute (the planner's unit)."""
+        return value / self.beats_per_keyframe if self.unit == "bpm" else value
+
+
+@dataclass(frozen=True)
+class BusSpec:
+    backend: str = "sim"
+    port: str | None = None
+    baud: int | None = None
+
+
+@dataclass(frozen=True)
+class ControlSpec:
+    rate_hz: float = 100.0
+    lookahead: int = 6          # keyframes retargeted ahead of the one being played
+    state_every: int = 5        # read servo state every N ticks
+    spin_us: float = 200.0      # busy-wait tail before each deadline
+    realtime: bool = True       # try SCHED_FIFO and gc.freeze (quiet fall back)
+
+
+@dataclass(frozen=True)
+class SafetySpec:
+    soft_start_speed: float = 0.25    # fraction of each servo's max speed for the ramp to the first pose
+    safe_pose_speed: float = 0.25     # ... and for the move to the safe pose when stopping
+    derate_tempo: float = 0.5         # tempo factor while a servo is in the "slow" band
+    rearm_window: float = 0.0         # seconds a stopped show waits for /rearm before exiting (0: exit)
+    stale_timeout: float | None = None   # None: the figure's
+    thresholds: Mapping[str, float] = field(default_factory=dict)  # stricter temperature_/load_ limits
+
+
+@dataclass(frozen=True)
+class OscSpec:
+    enabled: bool = True
+    host: str = "127.0.0.1"
+    port: int = 9000
+
+
+@dataclass(frozen=True)
+class MidiSpec:
+    enabled: bool = False
+    input: str = ""                   # mido input name ("" = the first one)
+    channel: int | None = None        # 1..16, None = omni
+    notes: Mapping[int, str] = field(default_factory=dict)
+    cc: Mapping[int, str] = field(default_factory=dict)
+
+
+@dataclass(frozen=True)
+class Show:
+    path: Path
+    title: str
+    figure: str
+    duration: float | None            # seconds; None = endless
+    log: Path
+    preview: Path | None
+    pieces: Mapping[str, PieceSpec]
+    opening: str
+    variation: VariationSpec
+    tempo: TempoSpec
+    bus: BusSpec
+    control: ControlSpec
+    safety: SafetySpec
+    osc: OscSpec
+    midi: MidiSpec
+    keys: bool = True
+
+    @property
+    def name(self) -> str:
+        return self.path.stem
+
+
+# --- validators: each takes (value, where) and returns the converted value or raises -------------------
+Validator = Callable[[Any, str], Any]
+
+
+class _Checker:
+    def __init__(self, path: Path) -> None:
+        self.path = path
+
+    def fail(self, where: str, message: str) -> InputError:
+        return InputError(self.path, where, message)
+
+    def table(self, data: Any, where: str, fields: Mapping[str, tuple[Validator, Any]]) -> dict[str, Any]:
+        """Check one TOML table: no unknown keys, each value valid; defaults for absent keys."""
+        if not isinstance(data, dict):
+            raise self.fail(where, f"must be a table ([{where}]), got {type(data).__name__}")
+        unknown = sorted(set(data) - set(fields))
+        if unknown:
+            key = f"{where}.{unknown[0]}" if where else unknown[0]
+            raise self.fail(key, f"unknown key; allowed in [{where or 'top level'}]: {', '.join(fields)}")
+        out = {}
+        for key, (check, default) in fields.items():
+            name = f"{where}.{key}" if where else key
+            out[key] = check(data[key], name) if key in data else default
+        return out
+
+    def number(self, lo: float = -math.inf, hi: float = math.inf, integer: bool = False,
+               open_lo: bool = False) -> Validator:
+        def check(value: Any, where: str) -> float | int:
+            ok_type = isinstance(value, int) if integer else isinstance(value, (int, float))
+            if isinstance(value, bool) or not ok_type:
+                raise self.fail(where, f"must be {'an integer' if integer else 'a number'}, got {value!r}")
+            if not math.isfinite(value) or value < lo or value > hi or (open_lo and value == lo):
+                bound = f"> {lo}" if open_lo else f">= {lo}"
+                raise self.fail(where, f"must be {bound}" + (f" and <= {hi}" if hi < math.inf else "")
+                                + f", got {value!r}")
+            return value if integer else float(value)
+        return check
+
+    def string(self, choices: tuple[str, ...] = (), allow_empty: bool = True) -> Validator:
+        def check(value: Any, where: str) -> str:
+            if not isinstance(value, str):
+                raise self.fail(where, f"must be a string, got {value!r}")
+            if choices and value not in choices:
+                raise self.fail(where, f"{value!r}: use one of {', '.join(choices)}")
+            if not allow_empty and not value.strip():
+                raise self.fail(where, "must not be empty")
+            return value
+        return check
+
+    def boolean(self, value: Any, where: str) -> bool:
+        if not isinstance(value, bool):
+            raise self.fail(where, f"must be true or false, got {value!r}")
+        return value
+
+    def source_file(self, value: Any, where: str) -> Path:
+        text = self.string(allow_empty=False)(value, where)
+        resolved = (self.path.parent / text).resolve()
+        if not resolved.is_file():
+            raise self.fail(where, f"{text}: no such file (paths are relative to the show file)")
+        return resolved
+
+    def output(self, value: Any, where: str) -> Path:
+        return Path(self.string(allow_empty=False)(value, where))
+
+
+def load_show(path: str | Path) -> Show:
+    """Read and validate a show file; every problem is an InputError naming the key."""
+    path = Path(path)
+    if not path.is_file():
+        raise InputError(path, None, "no such show file (try shows/demo.toml)")
+    try:
+        data = tomllib.loads(path.read_text(encoding="utf-8"))
+    except (tomllib.TOMLDecodeError, UnicodeDecodeError) as err:
+        raise InputError(path, None, f"not valid TOML: {err}") from None
+    c = _Checker(path)
+    sections = ("show", "pieces", "variation", "tempo", "bus", "control", "safety", "osc", "midi")
+    top = c.table(data, "", {name: (lambda v, w: v, None if name == "pieces" else {}) for name in sections})
+    show = c.table(top["show"], "show", {
+        "title": (c.string(), path.stem), "figure": (c.string(allow_empty=False), "marionette"),
+        "duration": (_duration(c), 15.0), "log": (c.output, None), "preview": (_preview(c), ""),
+        "opening": (c.string(allow_empty=False), None), "keys": (c.boolean, True),
+    })
+    pieces = _pieces(c, top["pieces"])
+    opening = show["opening"] or next(iter(pieces))
+    if opening not in pieces:
+        raise c.fail("show.opening", f"{opening!r} is not a piece; pieces: {', '.join(pieces)}")
+    stem = path.name.removesuffix(".toml")
+    preview = show["preview"]
+    return Show(
+        path=path, title=show["title"], figure=show["figure"], duration=show["duration"],
+        log=show["log"] or Path("out") / f"{stem}.log.jsonl",
+        preview=None if preview is None else (Path(preview) if preview else Path("out") / f"{stem}.mp4"),
+        pieces=pieces, opening=opening, variation=_variation(c, top["variation"]),
+        tempo=_tempo(c, top["tempo"]), bus=_bus(c, top["bus"]), control=_control(c, top["control"]),
+        safety=_safety(c, top["safety"]), osc=_osc(c, top["osc"]), midi=_midi(c, top["midi"], pieces),
+        keys=show["keys"],
+    )
+
+
+def _duration(c: _Checker) -> Validator:
+    def check(value: Any, where: str) -> float | None:
+        if value == "endless":
+            return None
+        if isinstance(value, str):
+            raise c.fail(where, f"{value!r}: give seconds (a number > 0) or \"endless\"")
+        return c.number(0.0, open_lo=True)(value, where)
+    return check
+
+
+def _preview(c: _Checker) -> Validator:
+    def check(value: Any, where: str) -> str | None:
+        if value is False:
+            return None
+        text = c.string()(value, where)
+        if text and not text.lower().endswith((".mp4", ".gif", ".png")):
+            raise c.fail(where, f"{text!r}: the preview is an .mp4, .gif or .png file (or false for none)")
+        return text
+    return check
+
+
+def _pieces(c: _Checker, data: Any) -> dict[str, PieceSpec]:
+    if data is None:
+        raise c.fail("pieces", "a show needs at least one piece: [pieces.NAME] with source = \"...\"")
+    if not isinstance(data, dict) or not data:
+        raise c.fail("pieces", "must hold one table per piece: [pieces.NAME] with source = \"...\"")
+    out = {}
+    for name, table in data.items():
+        where = f"pieces.{name}"
+        t = c.table(table, where, {
+            "source": (c.source_file, None), "keyframes": (_keyframes(c), "auto"),
+            "corpus": (_corpus(c), None), "smoothing": (c.string(SMOOTHING), "path"),
+            "attribution": (c.string(), ""),
+        })
+        if t["source"] is None:
+            raise c.fail(f"{where}.source", "missing: the piece's .bvh or .poses.json file")
+        out[name] = PieceSpec(name, t["source"], t["keyframes"], t["corpus"] or (t["source"],),
+                              t["smoothing"], t["attribution"])
+    return out
+
+
+def _keyframes(c: _Checker) -> Validator:
+    def check(value: Any, where: str) -> str:
+        if isinstance(value, (int, float)) and not isinstance(value, bool):
+            return str(c.number(0.0, open_lo=True)(value, where))
+        text = c.string(allow_empty=False)(value, where)
+        if text not in ("all", "auto"):
+            raise c.fail(where, f"{text!r}: use \"all\", \"auto\" or a rate in Hz such as 4")
+        return text
+    return check
+
+
+def _corpus(c: _Checker) -> Validator:
+    def check(value: Any, where: str) -> tuple[Path, ...]:
+        if not isinstance(value, list) or not value:
+            raise c.fail(where, "must be a non-empty list of motion files")
+        return tuple(c.source_file(v, f"{where}[{i}]") for i, v in enumerate(value))
+    return check
+
+
+def _variation(c: _Checker, data: Any) -> VariationSpec:
+    def perturbation(value: Any, where: str) -> float | tuple[float, ...]:
+        if isinstance(value, list):
+            if not value:
+                raise c.fail(where, "give one number or one number per coordinate")
+            return tuple(c.number()(v, f"{where}[{i}]") for i, v in enumerate(value))
+        return c.number()(value, where)
+
+    def params(value: Any, where: str) -> dict[str, float]:
+        if not isinstance(value, dict):
+            raise c.fail(where, "must be a table of numbers, e.g. { sigma = 10.0, rho = 28.0 }")
+        return {k: c.number()(v, f"{where}.{k}") for k, v in value.items()}
+
+    t = c.table(data, "variation", {
+        "system": (c.string(allow_empty=False), "lorenz"), "params": (params, {}),
+        "perturbation": (perturbation, None), "faithful_for": (c.number(0.0, open_lo=True), None),
+        "skip": (c.number(0, integer=True), 8), "step": (c.number(0.0, open_lo=True), 0.01),
+        "transient": (c.number(0, integer=True), 1000), "seed": (c.number(0, integer=True), 0),
+        "cue_perturbation": (c.number(0.0, open_lo=True), 0.05),
+    })
+    if t["perturbation"] is not None and t["faithful_for"] is not None:
+        raise c.fail("variation.faithful_for", "give perturbation or faithful_for, not both")
+    if t["perturbation"] is None:
+        t["perturbation"] = 1e-3 if t["faithful_for"] is None else 0.0
+    _check_system(c, t["system"], t["params"])
+    return VariationSpec(**t)
+
+
+def _check_system(c: _Checker, name: str, params: Mapping[str, float]) -> None:
+    from chaoperform.chaos.systems import get_system
+
+    try:
+        get_system(name).with_params(params)
+    except InputError as err:
+        raise c.fail("variation.params" if err.field else "variation.system",
+                     err.message) from None
+
+
+def _tempo(c: _Checker, data: Any) -> TempoSpec:
+    positive = c.number(0.0, open_lo=True)
+
+    def pair(value: Any, where: str) -> tuple[float, float]:
+        if not (isinstance(value, list) and len(value) == 2):
+            raise c.fail(where, f"must be [low, high], got {value!r}")
+        lo, hi = positive(value[0], f"{where}[0]"), positive(value[1], f"{where}[1]")
+        if lo >= hi:
+            raise c.fail(where, f"low must be below high, got {value!r}")
+        return lo, hi
+
+    t = c.table(data, "tempo", {
+        "keyframes_per_minute": (positive, None), "bpm": (positive, None),
+        "beats_per_keyframe": (positive, None), "range": (pair, None),
+    })
+    if t["keyframes_per_minute"] is not None and t["bpm"] is not None:
+        raise c.fail("tempo.bpm", "give keyframes_per_minute or bpm (with beats_per_keyframe), not both")
+    if t["bpm"] is None and t["beats_per_keyframe"] is not None:
+        raise c.fail("tempo.beats_per_keyframe", "only meaningful with tempo.bpm")
+    if t["bpm"] is not None:
+        spec = TempoSpec(t["bpm"], "bpm", t["beats_per_keyframe"] or 1.0)
+    else:
+        spec = TempoSpec(t["keyframes_per_minute"] or 40.0, "kpm")
+    if t["range"] is not None:
+        if not t["range"][0] <= spec.value <= t["range"][1]:
+            raise c.fail("tempo.range", f"{list(t['range'])} must contain the tempo {spec.value}")
+        spec = TempoSpec(spec.value, spec.unit, spec.beats_per_keyframe, t["range"])
+    return spec
+
+
+def _bus(c: _Checker, data: Any) -> BusSpec:
+    t = c.table(data, "bus", {
+        "backend": (c.string(BACKENDS), "sim"), "port": (c.string(allow_empty=False), None),
+        "baud": (c.number(1, integer=True), None),
+    })
+    return BusSpec(**t)
+
+
+def _control(c: _Checker, data: Any) -> ControlSpec:
+    t = c.table(data, "control", {
+        "rate_hz": (c.number(10.0, 1000.0), 100.0), "lookahead": (c.number(2, 256, integer=True), 6),
+        "state_every": (c.number(1, 1000, integer=True), 5), "spin_us": (c.number(0.0, 5000.0), 200.0),
+        "realtime": (c.boolean, True),
+    })
+    return ControlSpec(**t)
+
+
+THRESHOLDS = ("temperature_warn", "temperature_slow", "temperature_stop", "load_warn", "load_slow", "load_stop")
+
+
+def _safety(c: _Checker, data: Any) -> SafetySpec:
+    fraction = c.number(0.0, 1.0, open_lo=True)
+    fields: dict[str, tuple[Validator, Any]] = {
+        "soft_start_speed": (fraction, 0.25), "safe_pose_speed": (fraction, 0.25),
+        "derate_tempo": (fraction, 0.5), "rearm_window": (c.number(0.0), 0.0),
+        "stale_timeout": (c.number(0.0, open_lo=True), None),
+    }
+    fields.update({k: (c.number(0.0, open_lo=True), None) for k in THRESHOLDS})
+    t = c.table(data, "safety", fields)
+    thresholds = {k: t.pop(k) for k in THRESHOLDS}
+    return SafetySpec(thresholds={k: v for k, v in thresholds.items() if v is not None}, **t)
+
+
+def _osc(c: _Checker, data: Any) -> OscSpec:
+    t = c.table(data, "osc", {
+        "enabled": (c.boolean, True), "host": (c.string(allow_empty=False), "127.0.0.1"),
+        "port": (c.number(0, 65535, integer=True), 9000),
+    })
+    return OscSpec(**t)
+
+
+def _midi(c: _Checker, data: Any, pieces: Mapping[str, PieceSpec]) -> MidiSpec:
+    def cue(value: Any, where: str, allowed: tuple[str, ...]) -> str:
+        text = c.string(allow_empty=False)(value, where)
+        word, _, arg = text.partition(" ")
+        if word not in allowed:
+            raise c.fail(where, f"{text!r}: use one of {', '.join(allowed)}")
+        if word == "piece" and arg and arg not in pieces:
+            raise c.fail(where, f"{arg!r} is not a piece; pieces: {', '.join(pieces)}")
+        if word in ("piece", "system") and not arg:
+            raise c.fail(where, f"{text!r}: name it, e.g. \"{word} {next(iter(pieces)) if word == 'piece' else 'rossler'}\"")
+        return text
+
+    def mapping(allowed: tuple[str, ...]) -> Validator:
+        def check(value: Any, where: str) -> dict[int, str]:
+            if not isinstance(value, dict):
+                raise c.fail(where, "must be a table such as { 60 = \"hold\" }")
+            out = {}
+            for key, target in value.items():
+                if not (key.isdigit() and 0 <= int(key) <= 127):
+                    raise c.fail(f"{where}.{key}", "MIDI note and controller numbers are 0..127")
+                out[int(key)] = cue(target, f"{where}.{key}", allowed)
+            return out
+        return check
+
+    t = c.table(data, "midi", {
+        "enabled": (c.boolean, False), "input": (c.string(), ""),
+        "channel": (c.number(1, 16, integer=True), None),
+        "notes": (mapping(CUES), {}), "cc": (mapping(CC_CUES), {}),
+    })
+    return MidiSpec(**t)
