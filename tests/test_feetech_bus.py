@@ -54,10 +54,11 @@ def test_goals_are_reached_at_the_servo_speed(bus):
     bus.set_torque(IDS, True)
     start = time.monotonic()
     bus.write_goals({1: 1000, 2: 3000, 3: 2048})
+    time.sleep(0.05)
     mid = bus.read_state(IDS)
     elapsed = mid[1].time - start
     moved = 2048 - mid[1].position
-    assert 0 < moved <= 3072 * elapsed + 5   # slewing at <= 45 rpm, not teleporting
+    assert 100 < moved <= 3072 * elapsed + 5 < 1048   # slewing at <= 45 rpm, not teleporting
     time.sleep(0.45)
     state = bus.read_state(IDS)
     assert [state[i].position for i in IDS] == [1000, 3000, 2048]
