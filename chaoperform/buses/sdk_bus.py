@@ -82,7 +82,7 @@ class SdkBus(Bus):
         def torque() -> None:
             for servo_id in ids:
                 if enabled:
-                    self._write(servo_id, "Goal_Position", self._read(servo_id, "Present_Position"))
+                    self._hold_position(servo_id)
                 self._write_torque(servo_id, enabled)
         self._call(torque)
 
@@ -168,6 +168,9 @@ class SdkBus(Bus):
         if self.table.decode(reg, data) != int(value):
             raise ValueError(f"{value} does not fit {reg.name} ({reg.size} byte(s), {reg.encoding})")
         return data
+
+    def _hold_position(self, servo_id: int) -> None:
+        self._write(servo_id, "Goal_Position", self._read(servo_id, "Present_Position"))
 
     def _write_torque(self, servo_id: int, enabled: bool) -> None:
         self._write(servo_id, "Torque_Enable", int(enabled))

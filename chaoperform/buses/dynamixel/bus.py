@@ -168,11 +168,11 @@ class DynamixelBus(SdkBus):
     def _read_block(self, servo_id: int, address: int, length: int, what: str) -> tuple[int, bytes]:
         return self._transact(servo_id, "READ", self._address(address, length), length, what)
 
-    def _read(self, servo_id: int, name: str) -> int:
+    def _read(self, servo_id: int, name: str, hardware_ok: bool = False) -> int:
         reg = self.table[name]
         what = f"read servo {servo_id} {name}"
         error, data = self._read_block(servo_id, reg.address, reg.size, what)
-        self._judge(servo_id, error, what)
+        self._judge(servo_id, error, what, hardware_ok)
         return self.table.decode(reg, data)
 
     def _read_hardware_error(self, servo_id: int) -> int:
@@ -190,6 +190,11 @@ class DynamixelBus(SdkBus):
         what = f"write servo {servo_id} {name}={value}"
         error, _ = self._transact(servo_id, "WRITE", self._address(reg.address) + self._encode(reg, value), 0, what)
         self._judge(servo_id, error, what, hardware_ok)
+
+    def _hold_position(self, servo_id: int) -> None:
+        """1.0 servos clear a fault whose cause is gone when torque is re-enabled: let that be tried."""
+        present = self._read(servo_id, "Present_Position", hardware_ok=not self.wide)
+        self._write(servo_id, "Goal_Position", present, hardware_ok=not self.wide)
 
     def _write_torque(self, servo_id: int, enabled: bool) -> None:
         """Torque off also works on a servo with a hardware error (recorded in hardware_errors)."""
