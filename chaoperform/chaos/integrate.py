@@ -1,15 +1,16 @@
 """Fixed-step RK4 sampling of a chaotic trajectory: transient removal, then one point every skip+1 steps.
 
 Two kernels evaluate the same RK4 expression in the same order: a scalar one for a single trajectory
-(pure-Python floats: ~3.5 µs a step, ten times faster than NumPy on three numbers) and an ensemble one
+(pure-Python floats: ~3 µs a Lorenz step, ten times faster than NumPy on three numbers) and an ensemble one
 for a ``(d, E)`` array of E trajectories. IEEE arithmetic makes them bit-identical (tested), so the
 generators of a partition and a variation from the same start agree exactly.
 """
 
 from __future__ import annotations
 
+import functools
 import math
-from collections.abc import Mapping, Sequence
+from collections.abc import Callable, Mapping, Sequence
 from dataclasses import dataclass, field
 
 import numpy as np
@@ -20,15 +21,34 @@ from chaoperform.errors import InputError
 State = list[float] | np.ndarray  # list: one trajectory; ndarray (d, E): an ensemble
 
 
-def _scalar_steps(f: VectorField, x: list[float], p: Mapping[str, float], h: float, n: int) -> list[float]:
-    h2, h6 = 0.5 * h, h / 6.0
-    for _ in range(n):
-        k1 = f(x, p)
-        k2 = f([a + h2 * b for a, b in zip(x, k1)], p)
-        k3 = f([a + h2 * b for a, b in zip(x, k2)], p)
-        k4 = f([a + h * b for a, b in zip(x, k3)], p)
-        x = [a + h6 * (b + 2.0 * (c + d) + e) for a, b, c, d, e in zip(x, k1, k2, k3, k4)]
-    return x
+@functools.lru_cache(maxsize=None)
+def _scalar_kernel(d: int) -> Callable[[VectorField, list[float], Mapping[str, float], float, int], list[float]]:
+    """RK4 on d Python floats, written out per coordinate (generated once per dimension, as dataclasses
+    do): local variables instead of lists make a Lorenz step ~3 µs instead of ~7 µs."""
+    xs = [f"x{i}" for i in range(d)]
+
+    def names(prefix: str) -> str:
+        return "".join(f"{prefix}{i}, " for i in range(d))
+
+    def shifted(k: str, c: str) -> str:
+        return "".join(f"x{i} + {c} * {k}{i}, " for i in range(d))
+
+    final = ", ".join(f"x{i} + h6 * (a{i} + 2.0 * (b{i} + c{i}) + e{i})" for i in range(d))
+    source = (
+        "def steps(f, x, p, h, n):\n"
+        "    h2, h6 = 0.5 * h, h / 6.0\n"
+        f"    {names('x')}= x\n"
+        "    for _ in range(n):\n"
+        f"        {names('a')}= f(({names('x')}), p)\n"
+        f"        {names('b')}= f(({shifted('a', 'h2')}), p)\n"
+        f"        {names('c')}= f(({shifted('b', 'h2')}), p)\n"
+        f"        {names('e')}= f(({shifted('c', 'h')}), p)\n"
+        f"        {', '.join(xs)}, = ({final},)\n"
+        f"    return [{', '.join(xs)}]\n"
+    )
+    namespace: dict = {}
+    exec(source, namespace)  # noqa: S102 - generated from d alone
+    return namespace["steps"]
 
 
 def _ensemble_steps(f: VectorField, x: np.ndarray, p: Mapping[str, float], h: float, n: int) -> np.ndarray:
@@ -79,7 +99,7 @@ class Sampling:
         """``steps`` RK4 steps from ``state``."""
         if isinstance(state, np.ndarray):
             return _ensemble_steps(self.system.field, state, self.params, self.h, steps)
-        return _scalar_steps(self.system.field, state, self.params, self.h, steps)
+        return _scalar_kernel(len(state))(self.system.field, state, self.params, self.h, steps)
 
     def points(self, state: State, n: int) -> tuple[np.ndarray, State]:
         """The next ``n`` sampled points after ``state``: (n, d) or (n, E, d); and the state at the last one."""

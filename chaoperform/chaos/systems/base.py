@@ -36,6 +36,8 @@ class System:
             raise ValueError(f"system {self.name!r}: x0 has {len(self.x0)} values, dimension is {self.dimension}")
         object.__setattr__(self, "params", MappingProxyType(dict(self.params)))
         object.__setattr__(self, "x0", tuple(float(v) for v in self.x0))
+        if len(self.field(self.x0, self.params)) != self.dimension:
+            raise ValueError(f"system {self.name!r}: the field must return {self.dimension} values")
 
     def with_params(self, overrides: Mapping[str, float] | None, source: str = "parameters") -> dict[str, float]:
         """The default parameters updated by ``overrides``; unknown names are an InputError."""
