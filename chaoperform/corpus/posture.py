@@ -104,15 +104,52 @@ def distance(a: np.ndarray, b: np.ndarray, weights: np.ndarray) -> np.ndarray:
     return np.sqrt(distance_sq(a, b, weights))
 
 
-def nearest(queries: np.ndarray, centers: np.ndarray, weights: np.ndarray, chunk: int = 4096) -> tuple[np.ndarray, np.ndarray]:
-    """Index of the nearest center (S, J, 4) to each query (Q, J, 4), and that distance; chunked."""
-    idx = np.empty(len(queries), dtype=np.int64)
-    dist = np.empty(len(queries))
-    budget = max(1, chunk * 64 // max(1, len(centers)))  # keep each (q, S, J) block to a few MB
-    for start in range(0, len(queries), budget):
-        block = queries[start:start + budget]
-        dots = np.abs(np.einsum("qjk,sjk->qsj", block, centers, optimize=True))
-        d2 = 8.0 * ((1.0 - np.minimum(dots, 1.0)) @ weights)
-        idx[start:start + len(block)] = np.argmin(d2, axis=1)
-        dist[start:start + len(block)] = np.sqrt(d2[np.arange(len(block)), idx[start:start + len(block)]])
+EXACT_BUDGET = 20_000_000  # query x center x joint products done exactly; beyond, shortlist first
+SHORTLIST = 4
+
+
+def _exact_sq(queries: np.ndarray, centers: np.ndarray, weights: np.ndarray, chunk: int) -> np.ndarray:
+    out = np.empty((len(queries), len(centers)))
+    rows = max(1, chunk // max(1, len(centers)))
+    for start in range(0, len(queries), rows):
+        dots = np.abs(np.einsum("qjk,sjk->qsj", queries[start:start + rows], centers, optimize=True))
+        out[start:start + rows] = 8.0 * ((1.0 - np.minimum(dots, 1.0)) @ weights)
+    return out
+
+
+def _canonical(q: np.ndarray, reference: np.ndarray) -> np.ndarray:
+    """Quaternions flipped per joint into the hemisphere of a per-joint reference (J, 4)."""
+    return q * np.where(np.einsum("...jk,jk->...j", q, reference) < 0, -1.0, 1.0)[..., None]
+
+
+def nearest(queries: np.ndarray, centers: np.ndarray, weights: np.ndarray, hint: np.ndarray | None = None,
+            chunk: int = 262_144) -> tuple[np.ndarray, np.ndarray]:
+    """Index of the nearest center (S, J, 4) to each query (Q, J, 4) by D, and that distance.
+
+    Small problems are solved exactly. Large ones (corpus frames against thousands of states) take a
+    shortlist from one matrix product on sign-canonicalised, sqrt(w)-scaled quaternions (equal to D/2
+    whenever the signs agree), add ``hint`` (a known good center per query), and rank that exactly.
+    """
+    q_n, s_n, j_n = len(queries), len(centers), centers.shape[1] if centers.ndim == 3 else 0
+    if q_n * s_n * j_n <= EXACT_BUDGET or s_n <= SHORTLIST:
+        d2 = _exact_sq(queries, centers, weights, chunk)
+        idx = np.argmin(d2, axis=1)
+        return idx, np.sqrt(d2[np.arange(q_n), idx])
+    # reference per joint: the principal axis of the centers' quaternions
+    reference = np.array([np.linalg.eigh(centers[:, j].T @ centers[:, j])[1][:, -1] for j in range(j_n)])
+    scale = np.sqrt(weights)[:, None]
+    emb_c = (_canonical(centers, reference) * scale).reshape(s_n, -1)
+    idx = np.empty(q_n, dtype=np.int64)
+    dist = np.empty(q_n)
+    rows = max(1, chunk // s_n)
+    for start in range(0, q_n, rows):
+        block = queries[start:start + rows]
+        score = (_canonical(block, reference) * scale).reshape(len(block), -1) @ emb_c.T
+        short = np.argpartition(-score, SHORTLIST - 1, axis=1)[:, :SHORTLIST]
+        if hint is not None:
+            short = np.column_stack([short, hint[start:start + rows]])
+        d2 = distance_sq(centers[short], block[:, None], weights)
+        pick = np.argmin(d2, axis=1)
+        idx[start:start + len(block)] = short[np.arange(len(block)), pick]
+        dist[start:start + len(block)] = np.sqrt(d2[np.arange(len(block)), pick])
     return idx, dist

@@ -2,9 +2,9 @@
 
 threshold mode (default): leader clustering in time order. A run of frames stays with its state while
 within ``threshold`` of the state's exemplar (checked a block of frames at a time, vectorised); the
-first frame out of reach joins the nearest existing state within the threshold or founds a new one.
-Every frame is therefore within the threshold of its state's exemplar, and the cost is one vectorised
-check per run, not per frame.
+first frame out of reach joins the nearest existing state within the threshold or founds a new one. The cost is
+one vectorised check per run, not per frame. Finally every frame is relabelled to its *nearest*
+exemplar (as new postures are matched), which keeps each frame within the threshold of its state.
 
 k mode: k-center (farthest-point) clustering: k exemplars spread evenly over the postures actually
 danced, rare extreme postures included; each frame goes to its nearest exemplar. Cost O(k F J).
@@ -43,6 +43,7 @@ class Cluster:
             exemplars, labels = k_center(feats, weights, self.k)
         else:
             exemplars, labels = leader(feats, weights, math.radians(self.threshold_deg))
+            labels, _ = nearest(feats, feats[exemplars], weights, hint=labels)
         return Symbols(labels, exemplars, feats[exemplars], [f"s{i}" for i in range(len(exemplars))])
 
 
