@@ -66,16 +66,20 @@ class SdkBus(Bus):
         return self._call(self._ping, servo_id, self.timeout_ms, self.retries)
 
     def scan(self, ids: Iterable[int]) -> list[ServoInfo]:
-        """Unicast pings with the short scan timeout and no retries."""
+        """Unicast pings with the short scan timeout and no retries. No settle after a silent id: a late
+        ping reply carries its id, and the next ping's id check skips it."""
+        wanted = sorted(set(ids))
+
         def scan_all() -> list[ServoInfo]:
             found = []
-            for servo_id in sorted(set(ids)):
+            for servo_id in wanted:
                 try:
                     found.append(self._ping(servo_id, self.scan_timeout_ms, 0))
                 except BusTimeout:
-                    continue
+                    self._dirty = False
             return found
-        return self._call(scan_all)
+        budget = self._owner.call_timeout_s + 2 * len(wanted) * (self.scan_timeout_ms + 5.0) / 1000.0
+        return self._owner.call(scan_all, timeout_s=budget)
 
     def set_torque(self, ids: Iterable[int], enabled: bool) -> None:
         """Torque on first makes the goal the present position, so no servo jumps to a stale goal."""

@@ -52,12 +52,16 @@ def configure(parser: argparse.ArgumentParser) -> None:
                         help="Dynamixel protocol: 2 (X series, default) or 1 (AX/MX)")
     parser.add_argument("--model", help="Feetech series model used for decoding (default STS3215)")
     parser.add_argument("--ids", help="ids to ping, e.g. 1-20 (default: all)")
+    parser.add_argument("--timeout", type=float, default=10.0, metavar="MS",
+                        help="wait this long for each id's reply (default 10 ms; more for slow adapters)")
     parser.add_argument("--json", action="store_true", help="print a JSON list instead of a table")
 
 
 def run(args: argparse.Namespace) -> int:
     ids = parse_ids(args.ids, args.bus) if args.ids else list(range(ID_RANGE[args.bus][0], ID_RANGE[args.bus][1] + 1))
-    options = {"protocol": args.protocol} if args.bus == "dynamixel" else {}
+    options: dict[str, object] = {"scan_timeout_ms": args.timeout}
+    if args.bus == "dynamixel":
+        options["protocol"] = args.protocol
     if args.model:
         options["model"] = args.model
     console = Console(stderr=True)
