@@ -1,9 +1,9 @@
 """Fixed-step RK4 sampling of a chaotic trajectory: transient removal, then one point every skip+1 steps.
 
-Two kernels evaluate the same RK4 expression in the same order: a scalar one for a single trajectory
-(pure-Python floats: ~3 µs a Lorenz step, ten times faster than NumPy on three numbers) and an ensemble one
-for a ``(d, E)`` array of E trajectories. IEEE arithmetic makes them bit-identical (tested), so the
-generators of a partition and a variation from the same start agree exactly.
+One RK4 kernel serves a single trajectory (its state: d Python floats, ~2-3 µs a Lorenz step, ten times
+faster than NumPy on three numbers) and an ensemble of E trajectories (d NumPy arrays of length E, one
+ufunc per operation). IEEE arithmetic makes the two bit-identical (tested), and the generators of a
+partition and a variation from the same start come from this same code, so they agree exactly.
 """
 
 from __future__ import annotations
@@ -18,13 +18,13 @@ import numpy as np
 from chaoperform.chaos.systems.base import System, VectorField
 from chaoperform.errors import InputError
 
-State = list[float] | np.ndarray  # list: one trajectory; ndarray (d, E): an ensemble
+State = list  # d coordinates: floats (one trajectory) or arrays of length E (an ensemble)
 
 
 @functools.lru_cache(maxsize=None)
-def _scalar_kernel(d: int) -> Callable[[VectorField, list[float], Mapping[str, float], float, int], list[float]]:
-    """RK4 on d Python floats, written out per coordinate (generated once per dimension, as dataclasses
-    do): local variables instead of lists make a Lorenz step ~3 µs instead of ~7 µs."""
+def _kernel(d: int) -> Callable[[VectorField, State, Mapping[str, float], float, int], State]:
+    """RK4 on d coordinates, written out per coordinate (generated once per dimension, as dataclasses
+    do): local variables instead of lists make a Lorenz step ~2-3 µs instead of ~7 µs."""
     xs = [f"x{i}" for i in range(d)]
 
     def names(prefix: str) -> str:
@@ -49,17 +49,6 @@ def _scalar_kernel(d: int) -> Callable[[VectorField, list[float], Mapping[str, f
     namespace: dict = {}
     exec(source, namespace)  # noqa: S102 - generated from d alone
     return namespace["steps"]
-
-
-def _ensemble_steps(f: VectorField, x: np.ndarray, p: Mapping[str, float], h: float, n: int) -> np.ndarray:
-    h2, h6 = 0.5 * h, h / 6.0
-    for _ in range(n):
-        k1 = np.array(f(x, p))
-        k2 = np.array(f(x + h2 * k1, p))
-        k3 = np.array(f(x + h2 * k2, p))
-        k4 = np.array(f(x + h * k3, p))
-        x = x + h6 * (k1 + 2.0 * (k2 + k3) + k4)
-    return x
 
 
 @dataclass(frozen=True)
@@ -93,23 +82,20 @@ class Sampling:
         if arr.shape[-1:] != (d,) or arr.ndim > 2 or not np.isfinite(arr).all():
             raise InputError("x0", None, f"initial conditions for {self.system.name!r} must be finite, "
                              f"shape ({d},) or (E, {d}); got shape {arr.shape}")
-        return self.advance(arr.tolist() if arr.ndim == 1 else arr.T.copy(), self.transient)
+        return self.advance(arr.tolist() if arr.ndim == 1 else list(arr.T.copy()), self.transient)
 
     def advance(self, state: State, steps: int) -> State:
         """``steps`` RK4 steps from ``state``."""
-        if isinstance(state, np.ndarray):
-            return _ensemble_steps(self.system.field, state, self.params, self.h, steps)
-        return _scalar_kernel(len(state))(self.system.field, state, self.params, self.h, steps)
+        return _kernel(len(state))(self.system.field, state, self.params, self.h, steps)
 
     def points(self, state: State, n: int) -> tuple[np.ndarray, State]:
         """The next ``n`` sampled points after ``state``: (n, d) or (n, E, d); and the state at the last one."""
         rows = []
         for _ in range(n):
             state = self.advance(state, self.stride)
-            rows.append(state.T.copy() if isinstance(state, np.ndarray) else state)
-        d = self.system.dimension
-        shape = (n, d) if not isinstance(state, np.ndarray) else (n, state.shape[1], d)
-        out = np.array(rows, dtype=float).reshape(shape)
+            rows.append(state)
+        out = np.array(rows, dtype=float).reshape(n, len(state), -1).transpose(0, 2, 1)
+        out = out[:, 0, :] if np.ndim(state[0]) == 0 else out
         if not np.isfinite(out).all():
             raise InputError("--system", None, f"the {self.system.name} trajectory diverged to infinity; "
                              "use a smaller --step or other parameters")
