@@ -48,23 +48,25 @@ class Performance:
     interventions: tuple[Intervention, ...]
 
 
-def perform(figure, keyframes, tempo: float, rate_hz: float = 100.0, settle_s: float = 10.0,
+def perform(figure, keyframes, tempo: float, rate_hz: float = 100.0, beats=None, settle_s: float = 10.0,
             gate: SafetyGate | None = None) -> Performance:
     """Run a whole (K, n) keyframe sequence through planner and gate, starting at rest on keyframe 0.
 
-    Non-finite keyframes are refused (skipped); the output ends once the figure has settled.
+    `beats` (K,): keyframe periods from the previous keyframe (default 1 each). Non-finite keyframes are
+    refused (skipped); the output ends once the figure has settled.
     """
     keyframes = np.asarray(keyframes, dtype=float)
     if keyframes.ndim != 2 or len(keyframes) == 0:
         raise ValueError(f"expected keyframes of shape (K, n), got {keyframes.shape}")
+    beats = np.ones(len(keyframes)) if beats is None else np.asarray(beats, dtype=float)
     control = GatedPlanner(figure, rate_hz, tempo, gate)
     planner = control.planner
     start = np.clip(np.nan_to_num(keyframes[0]), control.gate.lower, control.gate.upper)
     control.reset(start, 0.0)
-    for angles in keyframes[1:]:
+    for angles, b in zip(keyframes[1:], beats[1:]):
         if np.all(np.isfinite(angles)):
-            planner.push(angles)
-    end = (len(keyframes) - 1) * 60.0 / planner.tempo + settle_s
+            planner.push(angles, b)
+    end = float(beats[1:].sum()) * 60.0 / planner.tempo + settle_s
     times, planned, gated, interventions = [0.0], [start], [control.gate.last.angles], []
     tick = 0
     while not planner.idle and times[-1] < end:

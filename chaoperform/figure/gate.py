@@ -223,14 +223,14 @@ class SafetyGate:
         joints: set[int] = set()
         out = (a < self.lower) | (a > self.upper)
         if out.any():
-            a = np.clip(a, self.lower, self.upper)
+            a = np.minimum(np.maximum(a, self.lower), self.upper)
             kinds.append("limit")
             joints.update(np.flatnonzero(out))
-        max_step = self.max_speed * self._elapsed(t) * (1.0 + 1e-9)
+        max_step = self.max_speed * (self._elapsed(t) * (1.0 + 1e-9))
         step = a - last
         fast = np.abs(step) > max_step
         if fast.any():
-            a = last + np.clip(step, -max_step, max_step)
+            a = last + np.minimum(np.maximum(step, -max_step), max_step)
             kinds.append("step")
             joints.update(np.flatnonzero(fast))
         if self.colliding(a):

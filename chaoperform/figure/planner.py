@@ -49,10 +49,11 @@ class Segment:
     def state(self, t: float) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
         """Position, velocity and acceleration at time t (clamped to the segment)."""
         tau = min(max(t - self.t0, 0.0), self.duration)
+        t2, t3 = tau * tau, tau * tau * tau
         c = self.coeffs
-        p = ((((c[5] * tau + c[4]) * tau + c[3]) * tau + c[2]) * tau + c[1]) * tau + c[0]
-        v = (((5 * c[5] * tau + 4 * c[4]) * tau + 3 * c[3]) * tau + 2 * c[2]) * tau + c[1]
-        a = ((20 * c[5] * tau + 12 * c[4]) * tau + 6 * c[3]) * tau + 2 * c[2]
+        p = np.array([1.0, tau, t2, t3, t3 * tau, t3 * t2]) @ c
+        v = np.array([0.0, 1.0, 2 * tau, 3 * t2, 4 * t3, 5 * t3 * tau]) @ c
+        a = np.array([0.0, 0.0, 2.0, 6 * tau, 12 * t2, 20 * t3]) @ c
         return p, v, a
 
 
@@ -213,23 +214,19 @@ class Planner:
         A joint that can reach y this tick within its limits lands on it exactly; a lagging one approaches
         no faster than it can still brake, relative to the curve and before the joint limits.
         """
+        q, lo, hi, vmax = self.q, self.lower, self.upper, self.max_speed
         adt = self.max_accel * dt
-        y = np.clip(y, self.lower, self.upper)
-        track = (y - self.q) / dt
-        exact = (
-            (np.abs(track) <= self.max_speed) & (np.abs(track - self.v) <= adt)
-            & (track <= _braking_speed(self.upper - self.q, adt, dt))
-            & (-track <= _braking_speed(self.q - self.lower, adt, dt))
-        )
+        y = np.minimum(np.maximum(y, lo), hi)
+        track = (y - q) / dt
+        to_y, up, down = _braking_speed(np.stack([np.abs(y - q), hi - q, q - lo]), adt, dt)
+        exact = (np.abs(track) <= vmax) & (np.abs(track - self.v) <= adt) & (track <= up) & (-track <= down)
         if exact.all():
             self.q, self.v = y, track
             return
-        brake = _braking_speed(np.abs(y - self.q), adt, dt)
-        v = yd + np.clip(track - yd, -brake, brake)
-        v = np.clip(v, -_braking_speed(self.q - self.lower, adt, dt), _braking_speed(self.upper - self.q, adt, dt))
-        v = np.clip(v, -self.max_speed, self.max_speed)
-        v = np.where(exact, track, np.clip(v, self.v - adt, self.v + adt))
-        self.q = np.clip(np.where(exact, y, self.q + v * dt), self.lower, self.upper)
+        v = yd + np.minimum(np.maximum(track - yd, -to_y), to_y)
+        v = np.minimum(np.maximum(v, np.maximum(-down, -vmax)), np.minimum(up, vmax))
+        v = np.where(exact, track, np.minimum(np.maximum(v, self.v - adt), self.v + adt))
+        self.q = np.minimum(np.maximum(np.where(exact, y, q + v * dt), lo), hi)
         self.v = v
 
     def _refit(self, t: float, remaining: float, v1: np.ndarray) -> None:
