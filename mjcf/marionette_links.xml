@@ -15,10 +15,10 @@
     </body>
   </body>
   <body name="l_sho_pitch_link" pos="-0.001 0.06 0.111">
-    <joint name="l_sho_pitch" axis="0 1 0" range="-2.8 2.8"/>
+    <joint name="l_sho_pitch" axis="0 1 0" range="-3.1 3.1"/>
     <geom name="l_sho_servo" class="servo" pos="0 0.014 0" size="0.012 0.01 0.016"/>
     <body name="l_sho_roll_link" pos="0.019 0.0285 -0.01">
-      <joint name="l_sho_roll" axis="-1 0 0" range="-0.6 1.7"/>
+      <joint name="l_sho_roll" axis="-1 0 0" range="-1.6 1.7"/>
       <geom name="l_upper_arm" type="capsule" fromto="0 0.016 0 0 0.078 0" size="0.017"/>
       <body name="l_el_link" pos="0 0.0904 -0.0001">
         <joint name="l_el" axis="1 0 0" range="-0.3 2.4"/>
@@ -29,10 +29,10 @@
     </body>
   </body>
   <body name="r_sho_pitch_link" pos="-0.001 -0.06 0.111">
-    <joint name="r_sho_pitch" axis="0 -1 0" range="-2.8 2.8"/>
+    <joint name="r_sho_pitch" axis="0 -1 0" range="-3.1 3.1"/>
     <geom name="r_sho_servo" class="servo" pos="0 -0.014 0" size="0.012 0.01 0.016"/>
     <body name="r_sho_roll_link" pos="0.019 -0.0285 -0.01">
-      <joint name="r_sho_roll" axis="-1 0 0" range="-1.7 0.6"/>
+      <joint name="r_sho_roll" axis="-1 0 0" range="-1.7 1.6"/>
       <geom name="r_upper_arm" type="capsule" fromto="0 -0.016 0 0 -0.078 0" size="0.017"/>
       <body name="r_el_link" pos="0 -0.0904 -0.0001">
         <joint name="r_el" axis="1 0 0" range="-2.4 0.3"/>
