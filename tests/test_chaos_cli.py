@@ -13,7 +13,7 @@ from chaoperform.chaos.record import load_record, source_indices
 from chaoperform.cli import main
 from chaoperform.motion.io import load_motion
 from chaoperform.motion.quaternion import angle_between
-from tests.conftest import CMU_LEAD
+from tests.conftest import CMU_LEAD, PORT_DE_BRAS
 
 SALSA = str(CMU_LEAD)
 
@@ -50,6 +50,16 @@ def test_default_variation_of_key_postures(tmp_path, cmu_motion):
     for beat in (0, 1, 50, 99):
         source_frame = frames[indices[beat]]
         assert angle_between(played.rotations[beat * steps], cmu_motion.rotations[source_frame]).max() < 1e-5
+
+
+def test_keyframed_piece_uses_every_posture_by_default(tmp_path):
+    out = tmp_path / "v.json"
+    assert main(["vary", str(PORT_DE_BRAS), "--length", "48", "--out", str(out), "--bvh", str(tmp_path / "v.bvh")]) == 0
+    record = load_record(out)
+    assert record["source"]["keyframes"] == "all" and len(record["source"]["keyframe_frames"]) == 12
+    indices = source_indices(record)
+    assert set(indices) <= set(range(12)) and indices[12:] != list(range(12)) * 3
+    assert len(load_motion(tmp_path / "v.bvh")) == 48  # one source frame per posture
 
 
 def test_faithful_for_and_vector_perturbation(tmp_path):

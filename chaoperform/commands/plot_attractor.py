@@ -20,7 +20,7 @@ import numpy as np
 
 from chaoperform.chaos.integrate import Sampling
 from chaoperform.chaos.partition import AttractorPartition
-from chaoperform.commands.vary import configure_variation, make_partition, make_stream
+from chaoperform.commands.vary import configure_variation, keyframes_of, make_partition, make_stream
 from chaoperform.errors import InputError
 
 NAME = "plot-attractor"
@@ -47,9 +47,8 @@ def _from_record(path: str) -> tuple[AttractorPartition, list[int], str]:
 
 def _from_source(args: argparse.Namespace) -> tuple[AttractorPartition, list[int], str]:
     from chaoperform.motion.io import load_motion
-    from chaoperform.motion.keyframes import select_keyframes
 
-    frames = select_keyframes(load_motion(args.input), args.keyframes)
+    _, frames = keyframes_of(args.keyframes, args.input, load_motion(args.input))
     partition = make_partition(args, len(frames))
     stream, p = make_stream(args, partition)
     length = len(frames) if args.length is None else args.length

@@ -11,7 +11,7 @@ Without either, the variation follows the original for about a quarter of its ke
 
 Examples:
   chaoperform vary data/cmu_salsa/60_02_scaled.bvh --out salsa.json --bvh salsa_variation.bvh
-  chaoperform vary piece.poses.json --keyframes all --faithful-for 20 --length 200 --out v.json
+  chaoperform vary shows/pieces/port_de_bras.poses.json --faithful-for 3 --length 48 --out v.json
   chaoperform vary piece.bvh --system rossler --perturb 0.001,0,0 --skip 12 --out v.json
 """
 
@@ -41,15 +41,17 @@ PROGRESS_FROM = 20_000  # postures; shorter variations finish before a bar would
 
 def configure_variation(parser: argparse.ArgumentParser) -> None:
     """The options that define a partition and a variation (shared with plot-attractor)."""
-    parser.add_argument("--keyframes", default="auto", metavar="all|auto|HZ",
-                        help="key postures: every frame, pauses of the body (default), or a rate in Hz")
+    parser.add_argument("--keyframes", metavar="all|auto|HZ",
+                        help="key postures: every frame, pauses of the body, or a rate in Hz "
+                             "(default: all for a .poses.json piece, auto for motion capture)")
     parser.add_argument("--system", default="lorenz", metavar="NAME",
                         help=f"chaotic system: {', '.join(system_names())} or package.module:attribute")
     parser.add_argument("--param", action="append", default=[], metavar="NAME=VALUE",
                         help="override a system parameter, e.g. --param r=30 (repeatable)")
     amount = parser.add_mutually_exclusive_group()
     amount.add_argument("--perturb", metavar="EPS|a,b,c",
-                        help="displacement of x0: one number moves the first coordinate, a,b,c all of them")
+                        help="displacement of x0: one number moves the first coordinate, a,b,c all of them "
+                             "(write --perturb=-1e-3,0,0 when a list starts with a minus)")
     amount.add_argument("--faithful-for", type=float, metavar="K",
                         help="choose the displacement so the variation follows the original for about K keyframes")
     parser.add_argument("--skip", type=int, default=8, metavar="M", help="RK4 steps skipped between keyframes (8)")
@@ -86,6 +88,14 @@ def _params(pairs: list[str]) -> dict[str, float]:
         if not sep:
             raise InputError("--param", None, f"{pair!r}: write NAME=VALUE, e.g. r=28")
     return out
+
+
+def keyframes_of(spec: str | None, source: str, motion: Motion) -> tuple[str, np.ndarray]:
+    """The keyframe spec (default: all for a .poses.json piece, auto for capture) and the frames it picks."""
+    from chaoperform.motion.keyframes import select_keyframes
+
+    spec = spec or ("all" if source.lower().endswith(".poses.json") else "auto")
+    return spec, select_keyframes(motion, spec)
 
 
 def make_partition(args: argparse.Namespace, n: int) -> AttractorPartition:
@@ -144,10 +154,9 @@ def render(motion: Motion, record: dict) -> Motion:
 def run(args: argparse.Namespace) -> int:
     from chaoperform.motion.bvh import write_bvh
     from chaoperform.motion.io import load_motion
-    from chaoperform.motion.keyframes import select_keyframes
 
     motion = load_motion(args.source)
-    frames = select_keyframes(motion, args.keyframes)
+    spec, frames = keyframes_of(args.keyframes, args.source, motion)
     length = len(frames) if args.length is None else args.length
     if length <= 0:
         raise InputError("--length", None, f"must be at least 1 posture, got {length}")
@@ -155,7 +164,7 @@ def run(args: argparse.Namespace) -> int:
     stream, parameters = make_stream(args, partition)
     with progress_bar(length, "varying") as progress:
         indices = stream.take(length, progress)
-    source = {"file": args.source, "keyframes": str(args.keyframes), "keyframe_frames": frames.tolist(),
+    source = {"file": args.source, "keyframes": spec, "keyframe_frames": frames.tolist(),
               "frame_time": motion.frame_time}
     record = build_record(source, {**parameters, "length": length, "seed": args.seed}, indices)
     save_record(record, args.out)
