@@ -118,8 +118,9 @@ def run(args: argparse.Namespace) -> int:
     lookahead.start()
     drivers: list[PieceDriver] = []
 
-    def make_driver(log) -> PieceDriver:
-        driver = PieceDriver(figure, lookahead, show.tempo, show.control.rate_hz, log, show.variation.system)
+    def make_driver(log, gate) -> PieceDriver:
+        driver = PieceDriver(figure, lookahead, show.tempo, show.control.rate_hz, log, show.variation.system,
+                             limits=(gate.lower, gate.upper))
         drivers.append(driver)
         return driver
 

@@ -42,6 +42,7 @@ class BusWorker:
         self.on_written = on_written
         self._slot: tuple[SafeSetpoint, int] | None = None
         self._commands: deque[tuple[str, object, threading.Event]] = deque()
+        self._lock = threading.Lock()
         self._wake = threading.Event()
         self._running = True
         self.states: dict[int, ServoState] = {}
@@ -52,7 +53,7 @@ class BusWorker:
         self.writes = 0
         self.stale = False
         self.stale_events = 0
-        self.resting = False     # the show is stopped on purpose: no setpoints expected
+        self.resting = True      # no setpoints expected (before the first one, and once the show has stopped)
         self._last_fresh = time.perf_counter()
         self._thread = threading.Thread(target=self._run, name="bus", daemon=True)
 
@@ -64,21 +65,27 @@ class BusWorker:
         """The goals for this tick (replacing an unwritten older one, which is counted as superseded)."""
         if not isinstance(setpoint, SafeSetpoint):
             raise TypeError(f"the bus takes only SafeSetpoints from the safety gate, not {type(setpoint).__name__}")
-        if self._slot is not None:
-            self.superseded += 1
+        with self._lock:
+            if self._slot is not None:
+                self.superseded += 1
+            self._slot = (setpoint, tick)
         self.resting = False
-        self._slot = (setpoint, tick)
         self._wake.set()
 
     def command(self, kind: str, arg: object = None) -> threading.Event:
         """Queue, in order: "goals" (arg: a SafeSetpoint), "torque_on" / "torque_off" (arg: ids) or "read".
 
-        The event is set once it is done. Queued commands run before the mailbox's setpoint.
+        The event is set once it is done. Everything runs in the order given: a setpoint still in the
+        mailbox is written before the command.
         """
         if kind == "goals" and not isinstance(arg, SafeSetpoint):
             raise TypeError(f"the bus takes only SafeSetpoints from the safety gate, not {type(arg).__name__}")
         done = threading.Event()
-        self._commands.append((kind, arg, done))
+        with self._lock:
+            if self._slot is not None:
+                self._commands.append(("goals", self._slot[0], threading.Event()))
+                self._slot = None
+            self._commands.append((kind, arg, done))
         self._wake.set()
         return done
 
@@ -102,7 +109,8 @@ class BusWorker:
                     finally:
                         self._commands.popleft()
                         done.set()
-                slot, self._slot = self._slot, None
+                with self._lock:
+                    slot, self._slot = self._slot, None
                 if slot is not None:
                     self._write(*slot)
                     since_read += 1

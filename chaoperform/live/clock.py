@@ -42,6 +42,25 @@ def make_realtime(enabled: bool = True) -> Realtime:
     return Realtime(True, True, f"SCHED_FIFO priority {RT_PRIORITY}")
 
 
+def promote_threads(threads, priority: int = RT_PRIORITY - 10) -> int:
+    """SCHED_FIFO (below the control loop) for helper threads that hold the GIL now and then.
+
+    A normal-priority thread preempted by the OS while it holds the GIL would stall the control loop for a
+    whole scheduler slice; these threads only ever block on queues, so FIFO cannot starve the machine.
+    Returns how many were promoted.
+    """
+    promoted = 0
+    for thread in threads:
+        if thread is None or thread.native_id is None:
+            continue
+        try:
+            os.sched_setscheduler(thread.native_id, os.SCHED_FIFO, os.sched_param(priority))
+            promoted += 1
+        except (AttributeError, OSError):
+            pass
+    return promoted
+
+
 def leave_realtime() -> None:
     """Back to normal scheduling for the calling thread (before slow shutdown work)."""
     try:
@@ -62,6 +81,7 @@ class Pacer:
         self.ticks = 0
         self.missed = 0
         self.max_ns = 0
+        self.last_late_ns = 0
         self.t0_ns = 0
         self.k = 0
 
@@ -91,6 +111,7 @@ class Pacer:
             self.k += skipped
         self.lateness_ns[self.ticks % len(self.lateness_ns)] = late
         self.max_ns = max(self.max_ns, late)
+        self.last_late_ns = late
         self.ticks += 1
         self.k += 1
         return now

@@ -25,12 +25,14 @@ QUEUED = 2
 
 class PieceDriver:
     def __init__(self, figure, lookahead: Lookahead, tempo: TempoSpec, rate_hz: float, log: ShowLog,
-                 system: str) -> None:
+                 system: str, limits: tuple[np.ndarray, np.ndarray] | None = None) -> None:
         self.lookahead = lookahead
         self.tempo_spec = tempo
         self.tempo = tempo.value           # in the show's unit, as cued
         self.factor = 1.0                  # derating
         self.planner = Planner(figure, rate_hz, tempo.to_kpm(tempo.value))
+        # targets inside the gate's margined limits, so the gate only has to correct what is really wrong
+        self.limits = limits or (self.planner.lower, self.planner.upper)
         self.log = log
         self.system = system
         self.piece = lookahead.current
@@ -43,7 +45,7 @@ class PieceDriver:
     # --- Driver protocol ---------------------------------------------------------------------------
     def first_pose(self) -> np.ndarray:
         self.current = self.lookahead.wait_pop()
-        return self.current.angles
+        return np.clip(self.current.angles, *self.limits)
 
     def begin(self, position: np.ndarray, t: float) -> None:
         self.planner.reset(position, t)
@@ -61,7 +63,7 @@ class PieceDriver:
                 break
             if keyframe.generation != self.lookahead.generation:
                 continue
-            planner.push(keyframe.angles)
+            planner.push(np.clip(keyframe.angles, *self.limits))
             self.queued.append(keyframe)
         q = planner.sample(t)
         while len(self.queued) > len(planner.queue):

@@ -40,10 +40,10 @@ class ShowLog:
         self._thread.start()
 
     # --- producers (any thread) --------------------------------------------------------------------
-    def setpoint(self, t: float, tick: int, phase: str, angles: np.ndarray) -> None:
-        self._queue.put(("setpoint", t, tick, phase, angles))
+    def setpoint(self, t: float, tick: int, phase: str, angles: np.ndarray, late_ns: int = 0) -> None:
+        self._queue.put(("setpoint", t, tick, phase, angles, late_ns))
 
-    def record(self, kind: str, t: float, **fields: Any) -> None:
+    def record(self, kind: str, t: float, /, **fields: Any) -> None:
         self._queue.put((kind, t, fields))
 
     def close(self) -> None:
@@ -55,9 +55,9 @@ class ShowLog:
     def _run(self) -> None:
         while (item := self._queue.get()) is not _DONE:
             if item[0] == "setpoint":
-                _, t, tick, phase, angles = item
+                _, t, tick, phase, angles, late_ns = item
                 line = {"type": "setpoint", "t": round(t, 6), "tick": tick, "phase": phase,
-                        "angles": [round(float(a), 6) for a in angles]}
+                        "angles": [round(float(a), 6) for a in angles], "late_us": round(late_ns / 1e3, 1)}
             else:
                 kind, t, fields = item
                 line = {"type": kind, "t": round(t, 6), **fields}

@@ -29,7 +29,7 @@ from chaoperform.buses.base import Bus, BusError
 from chaoperform.figure.gate import SafetyGate
 from chaoperform.figure.planner import Planner
 from chaoperform.live.busworker import BusWorker, Written
-from chaoperform.live.clock import Pacer, leave_realtime, make_realtime
+from chaoperform.live.clock import RT_PRIORITY, Pacer, leave_realtime, make_realtime, promote_threads
 from chaoperform.live.cues.base import Cue, CueBoard
 from chaoperform.live.log import ShowLog
 from chaoperform.live.monitor import Monitor
@@ -189,13 +189,23 @@ class Runtime:
             self._soft_start(first, 0.0)
             rt = make_realtime(self.s.realtime)
             self.realtime_note = rt.note
-            self.log.record("event", 0.0, event="realtime", note=rt.note)
+            if rt.fifo:
+                helpers = promote_threads(t for t in threading.enumerate() if t is not threading.current_thread())
+                self.realtime_note += f"; {helpers} helper threads FIFO {RT_PRIORITY - 10}"
             t0 = self.pacer.start()
+            self.log.record("event", 0.0, event="clock", note=rt.note, monotonic_t0=t0 * 1e-9)
             while self.phase != "done":
                 now = self.pacer.wait()
                 self.t = t = (now - t0) * 1e-9
                 self.tick += 1
-                self._step(t)
+                try:
+                    self._step(t)
+                except Exception as err:   # a software fault takes the stop path like a bus fault
+                    if self.phase not in ("soft_start", "run") or self.fault is not None:
+                        raise
+                    self.fault = f"software: {type(err).__name__}: {err}"
+                    self._event("fault", error=self.fault)
+                    self.board.request_stop(Cue("stop", source=f"fault: {self.fault}"))
         finally:
             leave_realtime()
             self._restore_signals(previous)
@@ -222,7 +232,7 @@ class Runtime:
             if intervention.replan and self.phase == "run":
                 self.driver.replan(safe.angles, t, self.gate.is_safe)
         self.worker.submit(safe, self.tick)
-        self.log.setpoint(t, self.tick, self.phase, safe.angles)
+        self.log.setpoint(t, self.tick, self.phase, safe.angles, self.pacer.last_late_ns)
         if self.keep and t > self.keep[-1][0]:
             self.velocity = (safe.angles - self.keep[-1][1]) / (t - self.keep[-1][0])
         self.keep.append((t, safe.angles, self.phase == "run" and self.driver.inserted))

@@ -18,6 +18,7 @@ import numpy as np
 
 from chaoperform.buses import open_bus
 from chaoperform.buses.base import BusError
+from chaoperform.figure.gate import SafetyGate
 from chaoperform.live.cues.base import CueBoard, CueInput
 from chaoperform.live.display import LiveStatus, print_summary
 from chaoperform.live.log import ShowLog
@@ -44,7 +45,7 @@ def bus_options(backend: str, log_path: Path, port: str | None) -> dict:
     return {}
 
 
-def run_session(session: Session, board: CueBoard, make_driver: Callable[[ShowLog], Driver],
+def run_session(session: Session, board: CueBoard, make_driver: Callable[[ShowLog, SafetyGate], Driver],
                 inputs: list[CueInput], cleanup: Callable[[], None] = lambda: None) -> int:
     """Perform; returns the exit code (0, or 1 after a bus fault)."""
     figure = session.figure
@@ -65,8 +66,9 @@ def run_session(session: Session, board: CueBoard, make_driver: Callable[[ShowLo
     started: list[CueInput] = []
     summary: Summary | None = None
     try:
-        driver = make_driver(log)
-        runtime = Runtime(figure, bus, driver, board, log, session.settings)
+        gate = SafetyGate(figure, rate_hz=session.settings.rate_hz)
+        driver = make_driver(log, gate)
+        runtime = Runtime(figure, bus, driver, board, log, session.settings, gate)
         for cue_input in inputs:
             cue_input.start()
             started.append(cue_input)
@@ -103,7 +105,7 @@ def _preview(session: Session, runtime: Runtime) -> str:
         from chaoperform.figure.preview import render_angles
 
         out = render_angles(session.figure, angles, session.preview, tint, rate_hz=session.settings.rate_hz,
-                            fps=25.0, progress=sys.stdout.isatty())
+                            fps=20.0, progress=sys.stdout.isatty())
     except Exception as err:  # noqa: BLE001 - no EGL/ffmpeg here must not fail a show that ran
         line = f"skipped: cannot render offscreen here ({type(err).__name__}: {str(err).splitlines()[0] if str(err) else ''})"
         print(f"chaoperform: preview {line}", file=sys.stderr)
