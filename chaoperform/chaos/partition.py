@@ -15,6 +15,8 @@ from scipy.spatial import cKDTree
 from chaoperform.chaos.integrate import Sampling
 from chaoperform.errors import InputError
 
+PARALLEL_FROM = 20_000  # points; below this, starting query threads costs more than it saves (~0.7 ms)
+
 
 class AttractorPartition:
     """N generators of a Voronoi tiling of the attractor, labelled with keyframes 0..N-1."""
@@ -34,7 +36,8 @@ class AttractorPartition:
 
     def cells(self, points: np.ndarray) -> np.ndarray:
         """Cell (keyframe index) of each point, shape points.shape[:-1]."""
-        _, idx = self.tree.query(points, workers=-1)
+        many = points.size >= PARALLEL_FROM * points.shape[-1]
+        _, idx = self.tree.query(points, workers=-1 if many else 1)
         return np.asarray(idx, dtype=np.int64)
 
 
