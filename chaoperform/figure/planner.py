@@ -46,15 +46,21 @@ class Segment:
     def t1(self) -> float:
         return self.t0 + self.duration
 
-    def state(self, t: float) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
-        """Position, velocity and acceleration at time t (clamped to the segment)."""
-        tau = min(max(t - self.t0, 0.0), self.duration)
-        t2, t3 = tau * tau, tau * tau * tau
-        c = self.coeffs
-        p = np.array([1.0, tau, t2, t3, t3 * tau, t3 * t2]) @ c
-        v = np.array([0.0, 1.0, 2 * tau, 3 * t2, 4 * t3, 5 * t3 * tau]) @ c
-        a = np.array([0.0, 0.0, 2.0, 6 * tau, 12 * t2, 20 * t3]) @ c
-        return p, v, a
+    def _tau(self, t: float) -> float:
+        return min(max(t - self.t0, 0.0), self.duration)
+
+    def state(self, t: float) -> tuple[np.ndarray, np.ndarray]:
+        """Position and velocity at time t (clamped to the segment)."""
+        tau = self._tau(t)
+        t2 = tau * tau
+        t3 = t2 * tau
+        pv = np.array([[1.0, tau, t2, t3, t3 * tau, t3 * t2], [0.0, 1.0, 2 * tau, 3 * t2, 4 * t3, 5 * t3 * tau]])
+        p, v = pv @ self.coeffs
+        return p, v
+
+    def acceleration(self, t: float) -> np.ndarray:
+        tau = self._tau(t)
+        return np.array([0.0, 0.0, 2.0, 6 * tau, 12 * tau * tau, 20 * tau**3]) @ self.coeffs
 
 
 def _braking_speed(distance: np.ndarray, adt: np.ndarray, dt: float) -> np.ndarray:
@@ -193,8 +199,7 @@ class Planner:
             self.segment = seg = self._next_segment(t_prev, self.rest, np.zeros(self.n))
         if seg is None:
             return self.rest, np.zeros(self.n)
-        p, v, _ = seg.state(t)
-        return p, v
+        return seg.state(t)
 
     def _next_segment(self, t0: float, p0: np.ndarray, v0: np.ndarray) -> Segment | None:
         if self.mode != "run" or not self.queue:
@@ -231,7 +236,8 @@ class Planner:
 
     def _refit(self, t: float, remaining: float, v1: np.ndarray) -> None:
         seg = self.segment
-        p, v, a = seg.state(t)
+        p, v = seg.state(t)
+        a = seg.acceleration(t)
         if remaining < self.period:
             remaining = self.period
         self.segment = Segment.fit(max(t, seg.t0), remaining, p, v, a, seg.target, v1)

@@ -1,0 +1,116 @@
+"""A source piece or a variation record as a figure's joint-angle keyframes, ready for planner and gate.
+
+A source (.bvh / .poses.json) gives its keyframes (`--keyframes`: all, auto or a rate), spaced as in the
+source. A variation record gives its postures in order: source keyframes, and inserted (bridged) corpus
+postures, which are flagged; `original` holds the source keyframes in their own order for comparison.
+Skeleton postures become servo angles through the figure's Retargeter, in performance order (its
+continuity rules need the previous posture).
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+from pathlib import Path
+
+import numpy as np
+
+from chaoperform.chaos.record import load_record
+from chaoperform.errors import InputError
+from chaoperform.figure.retarget import Retargeter
+from chaoperform.motion.io import load_motion
+from chaoperform.motion.keyframes import select_keyframes
+from chaoperform.motion.motion import Motion
+from chaoperform.motion.quaternion import hemisphere_align
+
+
+@dataclass(frozen=True)
+class Keyframes:
+    """Joint-angle keyframes (K, n) of one piece for one figure, with their timing."""
+
+    label: str
+    angles: np.ndarray  # (K, n) rad, servo order
+    beats: np.ndarray  # (K,) keyframe periods from the previous keyframe (the first is unused)
+    tempo: float  # keyframes per minute at the piece's own pace
+    inserted: np.ndarray  # (K,) bool: bridged corpus postures
+    original: np.ndarray | None = None  # (K0, n) source keyframes in source order (records only)
+
+    def __len__(self) -> int:
+        return len(self.angles)
+
+
+def is_record(path: str | Path) -> bool:
+    return str(path).lower().endswith(".json") and not str(path).lower().endswith(".poses.json")
+
+
+def load_keyframes(path: str | Path, figure, keyframes: str = "all") -> Keyframes:
+    """Keyframes of a source piece (`keyframes` spec) or of a variation record (its own postures)."""
+    return _record(Path(path), figure) if is_record(path) else _source(Path(path), figure, keyframes)
+
+
+def _source(path: Path, figure, spec: str) -> Keyframes:
+    motion = load_motion(path)
+    frames = select_keyframes(motion, spec)
+    gaps = np.diff(frames).astype(float)
+    mean_gap = float(gaps.mean())
+    angles = _retarget(figure, motion.select(frames), path)
+    beats = np.concatenate([[1.0], gaps / mean_gap])
+    return Keyframes(str(path), angles, beats, 60.0 / (mean_gap * motion.frame_time), np.zeros(len(frames), bool))
+
+
+def _record(path: Path, figure) -> Keyframes:
+    record = load_record(path)
+    src = record["source"]
+    motion = load_motion(_resolve(src["file"], path, "source.file"))
+    key_frames = np.asarray(src["keyframe_frames"], dtype=int)
+    if key_frames.max() >= len(motion):
+        raise InputError(path, "source.keyframe_frames", f"frame {key_frames.max()} is beyond the "
+                         f"{len(motion)} frames of {src['file']}; the record does not match its source")
+    corpora: dict[str, Motion] = {}
+    poses = []
+    for i, entry in enumerate(record["postures"]):
+        if entry["source_index"] is not None:
+            poses.append((motion, int(key_frames[entry["source_index"]])))
+            continue
+        corpus = entry["corpus"]
+        if corpus["file"] not in corpora:
+            corpora[corpus["file"]] = load_motion(_resolve(corpus["file"], path, f"postures[{i}].corpus.file"))
+        cmotion = corpora[corpus["file"]]
+        if not 0 <= corpus["frame"] < len(cmotion):
+            raise InputError(path, f"postures[{i}].corpus.frame", f"{corpus['frame']} is outside 0..{len(cmotion) - 1}")
+        if not cmotion.skeleton.same_topology(motion.skeleton):
+            raise InputError(path, f"postures[{i}].corpus.file", "corpus skeleton differs from the source's")
+        poses.append((cmotion, int(corpus["frame"])))
+    sequence = _concat(poses)
+    inserted = np.array([p["source_index"] is None for p in record["postures"]])
+    mean_gap = float(np.diff(key_frames).mean())
+    tempo = 60.0 / (mean_gap * float(src["frame_time"]))
+    angles = _retarget(figure, sequence, path)
+    original = _retarget(figure, motion.select(key_frames), path)
+    return Keyframes(str(path), angles, np.ones(len(angles)), tempo, inserted, original)
+
+
+def _concat(poses: list[tuple[Motion, int]]) -> Motion:
+    """One Motion of single postures drawn from several motions sharing a skeleton."""
+    first = poses[0][0]
+    base = first.select([poses[0][1]])
+    return Motion(
+        skeleton=first.skeleton,
+        root_positions=np.stack([m.root_positions[f] for m, f in poses]),
+        rotations=hemisphere_align(np.stack([m.rotations[f] for m, f in poses])),
+        frame_time=first.frame_time,
+        source=base.source,
+        positions=None if first.positions is None else np.stack(
+            [m.positions[f] if m.positions is not None else first.positions[0] for m, f in poses]),
+    )
+
+
+def _resolve(file: str, record_path: Path, field: str) -> Path:
+    """A path as written in a record: as given (relative to the working directory), else beside the record."""
+    for candidate in (Path(file), record_path.parent / file):
+        if candidate.exists():
+            return candidate
+    raise InputError(record_path, field, f"{file} not found (as given, or next to the record)")
+
+
+def _retarget(figure, motion: Motion, source: Path) -> np.ndarray:
+    return Retargeter(figure, motion.skeleton, source=str(source)).retarget_motion(motion)
