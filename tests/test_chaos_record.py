@@ -7,6 +7,8 @@ import json
 
 import numpy as np
 import pytest
+from hypothesis import HealthCheck, given, settings
+from hypothesis import strategies as st
 
 from chaoperform.chaos.record import (FORMAT, PARAMETERS, build_record, load_record, partition_from_record,
                                       save_record, source_indices)
@@ -73,3 +75,28 @@ def test_unreadable_files(tmp_path):
     (tmp_path / "broken.json").write_text('{"format": ')
     with pytest.raises(InputError, match="line 1: not JSON"):
         load_record(tmp_path / "broken.json")
+
+
+json_values = st.recursive(
+    st.none() | st.booleans() | st.integers(-10, 10) | st.floats(allow_nan=False) | st.text(max_size=5),
+    lambda inner: st.lists(inner, max_size=4) | st.dictionaries(st.text(max_size=8), inner, max_size=4),
+    max_leaves=12,
+)
+
+
+@settings(max_examples=150, deadline=None, suppress_health_check=[HealthCheck.function_scoped_fixture])
+@given(path=st.sampled_from([("format",), ("source",), ("source", "file"), ("source", "keyframe_frames"),
+                             ("source", "frame_time"), ("parameters",), ("postures",), ("postures", 0),
+                             ("postures", 1, "source_index"), ("postures", 2, "corpus")]),
+       value=json_values)
+def test_fuzzed_records_raise_only_input_errors(tmp_path, record, path, value):
+    bad = copy.deepcopy(record)
+    target = bad
+    for key in path[:-1]:
+        target = target[key]
+    target[path[-1]] = value
+    (tmp_path / "fuzz.json").write_text(json.dumps(bad))
+    try:
+        load_record(tmp_path / "fuzz.json")
+    except InputError:
+        pass

@@ -61,6 +61,10 @@ def _require(ok: bool, source: str, field: str, message: str) -> None:
         raise InputError(source, field, message)
 
 
+def _index(value: Any) -> bool:
+    return isinstance(value, int) and not isinstance(value, bool) and value >= 0
+
+
 def _number(value: Any) -> bool:
     return isinstance(value, (int, float)) and not isinstance(value, bool) and math.isfinite(value)
 
@@ -73,7 +77,7 @@ def validate_record(record: Any, source: str) -> None:
     _require(isinstance(src, dict), source, "source", "missing or not an object")
     _require(isinstance(src.get("file"), str), source, "source.file", "must be the source piece's path")
     frames = src.get("keyframe_frames")
-    _require(isinstance(frames, list) and len(frames) >= 2 and all(isinstance(f, int) and f >= 0 for f in frames),
+    _require(isinstance(frames, list) and len(frames) >= 2 and all(_index(f) for f in frames),
              source, "source.keyframe_frames", "must list at least 2 frame indices (integers >= 0)")
     _require(_number(src.get("frame_time")) and src["frame_time"] > 0, source, "source.frame_time",
              "must be a positive number of seconds")
@@ -94,13 +98,13 @@ def _validate_posture(entry: Any, n: int, source: str, where: str) -> None:
         _require(entry.get("inserted") is True, source, f"{where}.inserted",
                  "a posture without source_index must be an inserted one (inserted: true)")
         corpus = entry.get("corpus")
-        _require(isinstance(corpus, dict) and isinstance(corpus.get("file"), str)
-                 and isinstance(corpus.get("frame"), int), source, f"{where}.corpus", "must be {file, frame}")
+        _require(isinstance(corpus, dict) and isinstance(corpus.get("file"), str) and _index(corpus.get("frame")),
+                 source, f"{where}.corpus", "must be {file, frame}")
         _require(entry.get("method") in METHODS, source, f"{where}.method", f"must be one of {', '.join(METHODS)}")
         _require(entry.get("status") in STATUSES, source, f"{where}.status",
                  f"must be one of {', '.join(STATUSES)}")
     else:
-        _require(isinstance(index, int) and not isinstance(index, bool) and 0 <= index < n, source,
+        _require(_index(index) and index < n, source,
                  f"{where}.source_index", f"must be a keyframe index 0..{n - 1} or null, got {index!r}")
 
 
