@@ -163,6 +163,7 @@ def test_overload_and_overheat_bits_are_not_hidden(emu, bus, kind, bit, name):
     state = bus.read_state([1, 2])
     assert state[1].hardware_error & bit and name in state[1].hardware_error_names
     assert state[2].hardware_error == 0
+    assert [s.id for s in bus.scan(IDS)] == IDS              # a faulted servo is still found
     with pytest.raises(HardwareError) as err:
         bus.read_register(1, "Torque_Enable")
     assert err.value.servo_id == 1 and name in err.value.decoded
@@ -262,3 +263,9 @@ def test_open_bus_feetech(emu):
         assert ours.ping(2).model_name == "STS3215"
     with pytest.raises(InputError, match="baud"):
         open_bus("feetech", None, port=emu.port, baud=2_000_000)
+
+
+def test_emulator_steps_its_model_while_idle(emu):
+    """So the first reply after a long pause does not wait for the pause to be simulated (60 s: ~0.5 s)."""
+    time.sleep(0.35)
+    assert time.monotonic() - emu._last < 0.2

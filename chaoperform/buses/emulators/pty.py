@@ -53,6 +53,7 @@ FAULT_KINDS = {
 }
 _SERVO_FAULTS = {"drop", "corrupt", "late", "short"}
 _MAX_STEP_S = 0.05
+_IDLE_STEP_S = 0.1   # the first reply after a long idle spell used to pay for stepping the whole spell
 
 
 @dataclass
@@ -414,11 +415,13 @@ class EmulatedBus:
             now = time.monotonic()
             deadlines = [d for d in (self._pending[0][0] if self._pending else None,
                                      self._timers[0][0] if self._timers else None) if d is not None]
-            timeout = max(0.0, min(deadlines) - now) if deadlines else 0.5
+            timeout = max(0.0, min(deadlines) - now) if deadlines else _IDLE_STEP_S
             ready, _, _ = select.select([self._master, self._wake_r], [], [], timeout)
             if self._wake_r in ready:
                 os.read(self._wake_r, 64)
             with self.lock:
+                if not ready:  # keep the motion model current while idle, so a reply never waits for it
+                    self.advance()
                 self._fire_timers()
                 if self._close_requested:
                     self._record({"event": "port_closed"})

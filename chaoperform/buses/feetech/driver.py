@@ -130,25 +130,28 @@ class FeetechBus(SdkBus):
         return packet
 
     def _transact(self, servo_id: int, instruction: Instruction, params: bytes, n_reply: int, what: str,
-                  retries: int | None = None) -> Packet:
+                  retries: int | None = None, hardware: bool = True) -> Packet:
+        """One request and its checked reply; hardware=True raises HardwareError for a non-zero error byte."""
         def once() -> Packet:
             tx = [0, 0, servo_id, len(params) + 2, instruction, *params, 0]
             rx, result, _ = self._sdk(lambda: self._packets.txRxPacket(self._port, tx))
             self._check(result, what)
             return self._unpack(rx, servo_id, n_reply, what)
         packet = self._retry(once, retries)
-        if packet.code:
+        if packet.code and hardware:
             raise HardwareError(servo_id, packet.code, status_names(self.table, packet.code))
         return packet
 
     def _ping(self, servo_id: int, timeout_ms: float, retries: int) -> ServoInfo:
-        """PING, then READ of firmware and Model_Number (the SDK's ping is PING + READ(3, 2))."""
+        """PING, then READ of firmware and Model_Number (the SDK's ping is PING + READ(3, 2)).
+
+        A servo reporting a fault still answers: its error bits are for read_state(), not for finding it."""
         model = self.table["Model_Number"]
         length = model.address + model.size
         with self._timeout(timeout_ms):
-            self._transact(servo_id, Instruction.PING, b"", 0, f"ping servo {servo_id}", retries)
+            self._transact(servo_id, Instruction.PING, b"", 0, f"ping servo {servo_id}", retries, hardware=False)
             packet = self._transact(servo_id, Instruction.READ, bytes((0, length)), length,
-                                    f"servo {servo_id} model", retries)
+                                    f"servo {servo_id} model", retries, hardware=False)
         values = self.table.decode_block(0, packet.params)
         number = values["Model_Number"]
         return ServoInfo(servo_id, number, model_name(number),
