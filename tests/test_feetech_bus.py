@@ -269,3 +269,31 @@ def test_emulator_steps_its_model_while_idle(emu):
     """So the first reply after a long pause does not wait for the pause to be simulated (60 s: ~0.5 s)."""
     time.sleep(0.35)
     assert time.monotonic() - emu._last < 0.2
+
+
+def test_the_feetech_figure_on_the_emulator_and_on_the_sim():
+    """The tabletop figure (9 x STS3215): the same goals in angles reach both the emulated bus and the sim."""
+    import numpy as np
+
+    from chaoperform.buses import open_bus
+    from chaoperform.figure.definition import load_figure
+
+    figure = load_figure("tabletop")
+    ids = [int(i) for i in figure.ids]
+    target = np.clip(figure.safe_pose + 0.2, figure.lower + 0.05, figure.upper - 0.05)
+    goals = dict(zip(ids, (int(t) for t in figure.to_ticks(target))))
+    with feetech_bus([(s.id, s.model) for s in figure.servos]) as emu:
+        with open_bus(None, figure, port=emu.port, timeout_ms=TIMEOUT_MS) as bus:
+            assert [s.model_name for s in bus.scan(ids)] == ["STS3215"] * len(ids)
+            bus.set_torque(ids, True)
+            bus.write_goals(goals)
+            time.sleep(0.5)
+            state = bus.read_state(ids)
+    reached = figure.from_ticks([state[i].position for i in ids])
+    assert np.abs(reached - target).max() < 2 * np.pi / 4096
+    with open_bus("sim", figure, realtime=False) as sim:
+        sim.set_torque(ids, True)
+        sim.write_goals(goals)
+        sim.advance(1.5)
+        state = sim.read_state(ids)
+    assert np.abs(figure.from_ticks([state[i].position for i in ids]) - target).max() < 0.02
