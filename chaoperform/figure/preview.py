@@ -59,14 +59,15 @@ class FigureRenderer:
         m, d = self.model, self.data
         d.qpos[self.qadr] = np.asarray(self.figure.safe_pose, dtype=float)
         mujoco.mj_kinematics(m, d)
-        bodies = np.unique(m.geom_bodyid[self.moving])
-        pts = d.xpos[bodies]
-        lo, hi = pts.min(axis=0), pts.max(axis=0)
+        centres, radii = d.geom_xpos[self.moving], m.geom_rbound[self.moving][:, None]
+        lo, hi = (centres - radii).min(axis=0), (centres + radii).max(axis=0)
         cam = mujoco.MjvCamera()
         cam.type = mujoco.mjtCamera.mjCAMERA_FREE
         cam.lookat[:] = (lo + hi) / 2
-        cam.distance = 2.2 * max(float(np.max(hi - lo)), 0.1) + 0.3
-        cam.azimuth, cam.elevation = 160.0, -12.0
+        # fit the safe-pose bounding sphere, with room for limbs that reach out
+        half_fov = np.radians(m.vis.global_.fovy) / 2
+        cam.distance = 1.3 * float(np.linalg.norm(hi - lo)) / 2 / np.sin(half_fov)
+        cam.azimuth, cam.elevation = 160.0, -15.0
         return cam
 
     def render(self, angles, tinted: bool = False) -> np.ndarray:
@@ -86,10 +87,7 @@ class FigureRenderer:
 
 def _preview_model(figure) -> mujoco.MjModel:
     """The figure's free-base variant when it has one (no stand in the way), else its own model."""
-    try:
-        return figure.load_model(free_base=True)
-    except TypeError:
-        return figure.load_model()
+    return figure.load_model(free_base=True)
 
 
 def frame_indices(n_rows: int, rate_hz: float, fps: float) -> np.ndarray:
