@@ -20,7 +20,7 @@ import numpy as np
 
 from chaoperform.chaos.integrate import Sampling
 from chaoperform.chaos.partition import AttractorPartition
-from chaoperform.commands.vary import configure_variation, keyframes_of, make_partition, make_stream
+from chaoperform.commands.vary import configure_variation, keyframes_of, make_partition, make_stream, shown
 from chaoperform.errors import InputError
 
 NAME = "plot-attractor"
@@ -58,9 +58,7 @@ def _from_source(args: argparse.Namespace) -> tuple[AttractorPartition, list[int
 
 
 def _title(parameters: dict) -> str:
-    eps = parameters["perturbation"]
-    return f"{parameters['system']}, perturbation {eps:.3g}" if isinstance(eps, float) else \
-        f"{parameters['system']}, perturbation {eps}"
+    return f"{parameters['system']}, perturbation {shown(parameters['perturbation'])}"
 
 
 def dense_trajectory(partition: AttractorPartition) -> np.ndarray:

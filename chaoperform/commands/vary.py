@@ -124,6 +124,12 @@ def make_stream(args: argparse.Namespace, partition: AttractorPartition) -> tupl
     return VariationStream(partition, perturbation), parameters
 
 
+def shown(perturbation: float | list[float]) -> str:
+    """A perturbation for people: 3 significant digits."""
+    values = perturbation if isinstance(perturbation, list) else [perturbation]
+    return ",".join(f"{v:.3g}" for v in values)
+
+
 @contextmanager
 def progress_bar(total: int, label: str) -> Iterator[Callable[[int], None] | None]:
     """A rich progress bar on stderr for long work (``None`` when short or not a terminal)."""
@@ -171,8 +177,11 @@ def run(args: argparse.Namespace) -> int:
     if args.bvh:
         write_bvh(render(motion, record), args.bvh)
     m = resemblance(indices.tolist(), len(frames))
+    head = min(length, len(frames))
+    departs = np.flatnonzero(indices[:head] != np.arange(head))
+    follows = int(departs[0]) if len(departs) else head
     print(f"{args.out}: {length} postures from {len(frames)} keyframes, {args.system} "
-          f"(λ = {parameters['lyapunov']:.3f}), perturbation {parameters['perturbation']}; "
-          f"2-gram {m['2-gram']:.3f}, same position {m['same position']:.3f}, longest run {m['longest run']:.0f}"
-          + (f"; BVH {args.bvh}" if args.bvh else ""))
+          f"(λ = {parameters['lyapunov']:.3f}), perturbation {shown(parameters['perturbation'])}; follows the original "
+          f"for {follows} keyframes; 2-gram {m['2-gram']:.3f}, same position {m['same position']:.3f}, "
+          f"longest run {m['longest run']:.0f}" + (f"; BVH {args.bvh}" if args.bvh else ""))
     return 0
