@@ -12,7 +12,7 @@ from scipy.spatial.transform import Rotation
 from chaoperform.corpus import cache
 from chaoperform.corpus.discretise import Cluster, Exact, Library
 from chaoperform.corpus.graph import count_graph
-from chaoperform.corpus.jointwise import JointModel, body_tree, fit_tables
+from chaoperform.corpus.jointwise import JointModel, body_tree, fit_tables, modelled_joints
 from chaoperform.corpus.model import CorpusModel, build_model
 from chaoperform.corpus.options import open_model
 from chaoperform.corpus.posture import distance, features, find_pelvis, joint_weights, nearest
@@ -131,6 +131,11 @@ def test_graph_counts_successions_and_probabilities_sum_to_one(salsa):
     assert all(d["nll"] >= 0 for _, _, d in g.graph.edges(data=True))
     a, b = moves[0]
     assert g.legal(a, b) and g.nll(a, b) == pytest.approx(-math.log(g.p(a, b)))
+    rng = np.random.default_rng(0)
+    src, dst = rng.integers(0, n, 300), rng.integers(0, n, 300)
+    src, dst = np.concatenate([src, [a]]), np.concatenate([dst, [b]])
+    keep = src != dst
+    assert np.allclose(g.nll_many(src[keep], dst[keep]), [g.nll(x, y) for x, y in zip(src[keep], dst[keep])])
 
 
 def test_style_mixing_weights_the_genres_probabilities(salsa):
@@ -155,7 +160,7 @@ def test_style_mixing_weights_the_genres_probabilities(salsa):
 def test_body_tree_is_rooted_at_the_pelvis_for_any_topology(bandai_dir):
     skel = load_motion(bandai_dir / "dataset-1_punch_normal_001.bvh").skeleton
     w = joint_weights(skel)
-    order, up = body_tree(skel, w > 0)
+    order, up = body_tree(skel, modelled_joints(w))
     assert skel.names[order[0]] == "Hips" and up[order[0]] == -1
     assert "joint_Root" not in [skel.names[j] for j in order]  # folded into the pelvis, weight 0
     assert skel.names[up[skel.index("LowerArm_L")]] == "UpperArm_L"

@@ -57,6 +57,17 @@ class PostureGraph:
             return float(-np.log(p))
         return float(np.log(self.graph.out_degree(a, weight="count") + 1.0))
 
+    def nll_many(self, a: np.ndarray, b: np.ndarray) -> np.ndarray:
+        """nll for arrays of successions (a != b), vectorised (edge keys are sorted)."""
+        keys = self.u * self.n_states + self.v
+        want = a * self.n_states + b
+        i = np.minimum(np.searchsorted(keys, want), max(len(keys) - 1, 0))
+        found = (keys[i] == want) & (self.probability[i] > 0) if len(keys) else np.zeros(len(want), bool)
+        out_count = np.zeros(self.n_states)
+        np.add.at(out_count, self.u, self.counts.sum(axis=1) * (self.probability > 0))
+        with np.errstate(divide="ignore"):
+            return np.where(found, -np.log(np.where(found, self.probability[i], 1.0)), np.log(out_count[a] + 1.0))
+
     def legal(self, a: int, b: int) -> bool:
         return a == b or self.p(a, b) > 0
 

@@ -2,19 +2,22 @@
 on the parent's transition, bridges built joint by joint from the pelvis down.
 
 Body tree: the skeleton re-rooted at the pelvis (any topology: joints above the pelvis hang from
-it, further roots too); joints that weigh nothing in D (see posture.py) are not modelled and keep
-the rotation of the nearest corpus frame. Per joint, its rotations are clustered on their own
-(leader clustering, ``joint_threshold``); successions are counted one keyframe period apart, like
-the whole-body graph, holds included (a joint often rests while its parent moves). Tables:
+it, further roots too). Joints carrying at least 2 % of the pelvis's weight in D (see posture.py)
+are modelled; fingers, eyes and joints above the pelvis follow the nearest corpus frame. Per joint,
+rotations are clustered on their own (a greedy cover of radius ``joint_threshold`` with a KD-tree
+on the 4-D quaternions); successions are counted one keyframe period apart, like the whole-body
+graph, holds included (a joint often rests while its parent moves). Tables, n = counts:
 
-    pelvis:        P(s' | s)                        = c(s -> s') / c(s -> .)
-    joint j:       P(s' | s, parent p_i -> p_j)      = c(s -> s' while parent p_i -> p_j) / c(s -> . | p_i -> p_j)
-                   backing off to P(s' | s) when (s, p_i -> p_j) was never seen,
+    pelvis:   P(s' | s) = n(s -> s') / n(s -> .)
+    joint j:  P(s' | s, parent p_i -> p_j) = lam * n(s -> s' | p_i -> p_j) / n(s -> . | p_i -> p_j)
+                                            + (1 - lam) * P(s' | s),   lam = n(s, p_i -> p_j) / (n(s, p_i -> p_j) + 1)
+              (interpolated back-off: a context seen once counts half; unseen contexts use P(s' | s)),
 
 each a distribution summing to 1. A bridge of L steps from posture A to B: the pelvis's most
 probable L-step state path (Viterbi, exact endpoints), then each child's given its parent's chosen
-transitions, root down; L grows from the largest per-joint hop distance until every joint reaches
-its target. Its log-likelihood is the sum of the log-probabilities used.
+transitions, root down. L is the least number of steps in which every joint can reach its target
+(boolean powers of each joint's succession graph); its log-likelihood is the sum of the
+log-probabilities used.
 """
 
 from __future__ import annotations
@@ -24,14 +27,22 @@ from dataclasses import dataclass
 
 import numpy as np
 from scipy.sparse import coo_matrix
+from scipy.spatial import cKDTree
 from scipy.sparse.csgraph import shortest_path
 
-from chaoperform.corpus.discretise.cluster import leader
 from chaoperform.corpus.graph import successions
 from chaoperform.corpus.posture import find_pelvis
 from chaoperform.motion.skeleton import Skeleton
 
 DEFAULT_JOINT_THRESHOLD_DEG = 15.0
+
+
+MODELLED_FRACTION = 0.02
+
+
+def modelled_joints(weights: np.ndarray) -> np.ndarray:
+    """Boolean mask of the joints the joint-wise model carries."""
+    return weights >= MODELLED_FRACTION * weights.max()
 
 
 def body_tree(skeleton: Skeleton, modelled: np.ndarray) -> tuple[list[int], np.ndarray]:
@@ -87,15 +98,32 @@ class JointTables:
     rows: np.ndarray
 
 
+def cover(q: np.ndarray, threshold_deg: float) -> tuple[np.ndarray, np.ndarray]:
+    """Greedy cover of unit quaternions (F, 4): leader frames in time order, each taking every frame
+    still unassigned within ``threshold_deg``; then each frame labelled with its nearest leader."""
+    radius = 2.0 * np.sin(np.radians(threshold_deg) / 4.0)  # chord |q_a - q_b| of that angle
+    tree = cKDTree(q)
+    free = np.ones(len(q), dtype=bool)
+    leaders: list[int] = []
+    i = 0
+    while i < len(q):
+        leaders.append(i)
+        near = tree.query_ball_point(np.stack([q[i], -q[i]]), radius)
+        free[np.concatenate([np.asarray(n, dtype=np.int64) for n in near])] = False
+        rest = np.flatnonzero(free[i:])
+        i = i + int(rest[0]) if rest.size else len(q)
+    ex = np.array(leaders, dtype=np.int64)
+    _, idx = cKDTree(np.concatenate([q[ex], -q[ex]])).query(q)
+    return ex, idx % len(ex)
+
+
 def fit_tables(feats: np.ndarray, weights: np.ndarray, skeleton: Skeleton, bounds: list[tuple[int, int]],
                steps: list[int], threshold_deg: float = DEFAULT_JOINT_THRESHOLD_DEG) -> JointTables:
-    modelled = weights > 0
-    order, up = body_tree(skeleton, modelled)
+    order, up = body_tree(skeleton, modelled_joints(weights))
     labels = np.full(feats.shape[:2], -1, dtype=np.int64)
     centers: list[np.ndarray] = [np.zeros((0, 4)) for _ in range(len(skeleton))]
-    one = np.ones(1)
     for j in order:
-        ex, labels[:, j] = leader(feats[:, j:j + 1], one, np.radians(threshold_deg))
+        ex, labels[:, j] = cover(feats[:, j], threshold_deg)
         centers[j] = feats[ex, j]
     rows = []
     for j in order:
@@ -104,9 +132,13 @@ def fit_tables(feats: np.ndarray, weights: np.ndarray, skeleton: Skeleton, bound
             psrc, pdst, _ = successions(labels[:, up[j]], bounds, steps)
         else:
             psrc = pdst = np.full(len(src), -1)
-        key = np.stack([psrc, pdst, src, dst], axis=1)
-        uniq, cnt = np.unique(key, axis=0, return_counts=True)
-        rows.append(np.column_stack([np.full(len(uniq), j), uniq, cnt]))
+        n, m = len(centers[j]), (len(centers[up[j]]) if up[j] >= 0 else 0) + 1
+        key = (((psrc + 1) * m + (pdst + 1)) * n + src) * n + dst
+        uniq, cnt = np.unique(key, return_counts=True)
+        rest, dst_u = np.divmod(uniq, n)
+        rest, src_u = np.divmod(rest, n)
+        pi, pj = np.divmod(rest, m)
+        rows.append(np.column_stack([np.full(len(uniq), j), pi - 1, pj - 1, src_u, dst_u, cnt]))
     return JointTables(order, up, centers, np.concatenate(rows).astype(np.int64))
 
 
@@ -123,26 +155,33 @@ class JointModel:
         self.tables = tables
         self.order, self.up = tables.order, tables.up
         self.base: dict[int, np.ndarray] = {}          # joint -> (S, S) log P(s' | s), -inf unseen
-        self.cond: dict[tuple[int, int, int], tuple[np.ndarray, np.ndarray]] = {}  # (j, pi, pj) -> rows, (k, S) log P
+        self.cond: dict[tuple[int, int, int], tuple[np.ndarray, np.ndarray]] = {}  # (j, pi, pj) -> states, (k, S) log P
         self.hops: dict[int, np.ndarray] = {}
+        self.reach: dict[int, list[np.ndarray]] = {}   # joint -> [A^0, A^1, ...] exact-length reachability
         rows = tables.rows
         for j in self.order:
             n = len(tables.centers[j])
             mine = rows[rows[:, 0] == j]
-            base = np.zeros((n, n))
-            np.add.at(base, (mine[:, 3], mine[:, 4]), mine[:, 5])
-            self.base[j] = _log_normalise(base)
-            self.hops[j] = shortest_path(coo_matrix((np.ones(len(mine)), (mine[:, 3], mine[:, 4])), shape=(n, n)).tocsr(),
-                                         unweighted=True)
+            counts = np.zeros((n, n))
+            np.add.at(counts, (mine[:, 3], mine[:, 4]), mine[:, 5])
+            self.base[j] = _log_normalise(counts)
+            self.hops[j] = shortest_path(coo_matrix(counts).tocsr(), unweighted=True)
+            self.reach[j] = [np.eye(n, dtype=bool)]
             if self.up[j] < 0:
                 continue
+            base_p = np.exp(self.base[j])
             ctx_key = mine[:, 1] * (1 << 20) + mine[:, 2]
-            for key in np.unique(ctx_key):
-                sel = mine[ctx_key == key]
-                states = np.unique(sel[:, 3])
+            order = np.argsort(ctx_key, kind="stable")
+            keys, starts = np.unique(ctx_key[order], return_index=True)
+            for sel in np.split(mine[order], starts[1:]):
+                states, inv = np.unique(sel[:, 3], return_inverse=True)
                 table = np.zeros((len(states), n))
-                np.add.at(table, (np.searchsorted(states, sel[:, 3]), sel[:, 4]), sel[:, 5])
-                self.cond[(j, int(sel[0, 1]), int(sel[0, 2]))] = (states, _log_normalise(table))
+                np.add.at(table, (inv, sel[:, 4]), sel[:, 5])
+                seen = table.sum(axis=1, keepdims=True)
+                lam = seen / (seen + 1.0)
+                mixed = lam * table / seen + (1.0 - lam) * base_p[states]
+                with np.errstate(divide="ignore"):
+                    self.cond[(j, int(sel[0, 1]), int(sel[0, 2]))] = (states, np.log(mixed))
 
     def distributions(self):
         """Every table row as (joint, context or None, state, probabilities): for checking they sum to 1."""
@@ -161,52 +200,55 @@ class JointModel:
             out[j] = int(np.argmax(np.abs(self.tables.centers[j] @ feats[j])))
         return out
 
+    def _reachable(self, j: int, steps: int) -> np.ndarray:
+        powers = self.reach[j]
+        adjacency = np.isfinite(self.base[j]).astype(np.int32)
+        while len(powers) <= steps:
+            powers.append((powers[-1].astype(np.int32) @ adjacency) > 0)
+        return powers[steps]
+
     def bridge(self, a: np.ndarray, b: np.ndarray, max_steps: int) -> JointBridge | None:
         """Most probable per-joint paths from states a to b (each (J,)), in L <= max_steps steps; None if none."""
-        need = max(1, int(max(self.hops[j][a[j], b[j]] for j in self.order)))
-        for steps in range(need, max_steps + 1):
-            found = self._bridge(a, b, steps)
-            if found is not None:
-                return found
+        need = max(self.hops[j][a[j], b[j]] for j in self.order)
+        if not need <= max_steps:  # some joint cannot get there (inf) or not in time
+            return None
+        for steps in range(max(1, int(need)), max_steps + 1):
+            if all(self._reachable(j, steps)[a[j], b[j]] for j in self.order):
+                return self._bridge(a, b, steps)
         return None
 
-    def _bridge(self, a: np.ndarray, b: np.ndarray, steps: int) -> JointBridge | None:
+    def _bridge(self, a: np.ndarray, b: np.ndarray, steps: int) -> JointBridge:
         out = np.full((steps + 1, len(a)), -1)
         total = 0.0
         for j in self.order:
             d = self.hops[j]
             cand = np.flatnonzero(d[a[j]] + d[:, b[j]] <= steps)
-            if a[j] not in cand or b[j] not in cand:
-                return None
             parent = out[:, self.up[j]] if self.up[j] >= 0 else None
-            path, score = self._viterbi(j, cand, int(a[j]), int(b[j]), steps, parent)
-            if path is None:
-                return None
-            out[:, j] = path
+            out[:, j], score = self._viterbi(j, cand, int(a[j]), int(b[j]), steps, parent)
             total += score
         return JointBridge(out, total)
 
     def _viterbi(self, j: int, cand: np.ndarray, a: int, b: int, steps: int, parent: np.ndarray | None):
-        pos = {int(s): i for i, s in enumerate(cand)}
+        pos = np.full(len(self.base[j]), -1)
+        pos[cand] = np.arange(len(cand))
         base = self.base[j][np.ix_(cand, cand)]
         score = np.full(len(cand), -np.inf)
         score[pos[a]] = 0.0
         back = np.zeros((steps, len(cand)), dtype=np.int64)
+        cols = np.arange(len(cand))
         for t in range(steps):
             trans = base
             if parent is not None:
                 hit = self.cond.get((j, int(parent[t]), int(parent[t + 1])))
                 if hit is not None:
-                    states, table = hit
-                    keep = np.isin(states, cand)
+                    rows = pos[hit[0]]
+                    keep = rows >= 0
                     if keep.any():
                         trans = base.copy()
-                        trans[[pos[int(s)] for s in states[keep]]] = table[keep][:, cand]
+                        trans[rows[keep]] = hit[1][keep][:, cand]
             total = score[:, None] + trans
             back[t] = np.argmax(total, axis=0)
-            score = total[back[t], np.arange(len(cand))]
-        if not np.isfinite(score[pos[b]]):
-            return None, 0.0
+            score = total[back[t], cols]
         path = [pos[b]]
         for t in range(steps - 1, -1, -1):
             path.append(int(back[t, path[-1]]))

@@ -121,7 +121,7 @@ def corpus_nll(graph: PostureGraph, labels: np.ndarray, bounds: list, steps: lis
     moves = src != dst
     if not moves.any():
         return None
-    return float(np.mean([graph.nll(a, b) for a, b in zip(src[moves].tolist(), dst[moves].tolist())]))
+    return float(np.mean(graph.nll_many(src[moves], dst[moves])))
 
 
 def genres_meta(genres: list[Genre]) -> list[dict]:

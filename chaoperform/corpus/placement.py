@@ -6,14 +6,32 @@ from __future__ import annotations
 
 import numpy as np
 
-from chaoperform.corpus.posture import ancestors, chain_rotation, find_pelvis, heading
+from chaoperform.corpus.posture import ancestors, find_pelvis, heading
 from chaoperform.motion.motion import Motion
-from chaoperform.motion.quaternion import conjugate, multiply, slerp
+from chaoperform.motion.quaternion import slerp
+
+
+def mul(a: np.ndarray, b: np.ndarray) -> np.ndarray:
+    """Hamilton product of two single quaternions (4,): the per-posture fast path of quaternion.multiply."""
+    ax, ay, az, aw = a
+    bx, by, bz, bw = b
+    return np.array([aw * bx + ax * bw + ay * bz - az * by, aw * by - ax * bz + ay * bw + az * bx,
+                     aw * bz + ax * by - ay * bx + az * bw, aw * bw - ax * bx - ay * by - az * bz])
+
+
+def inv(q: np.ndarray) -> np.ndarray:
+    return np.array([-q[0], -q[1], -q[2], q[3]])
 
 
 def rotate(q: np.ndarray, v: np.ndarray) -> np.ndarray:
     """Vector v (3,) rotated by unit quaternion q (4,)."""
-    return multiply(multiply(q, np.append(v, 0.0)), conjugate(q))[:3]
+    return mul(mul(q, np.append(v, 0.0)), inv(q))[:3]
+
+
+def yaw_of(q: np.ndarray) -> np.ndarray:
+    """Twist of one world rotation about the vertical Y axis (see posture.heading)."""
+    n = np.hypot(q[1], q[3])
+    return np.array([0.0, q[1] / n, 0.0, q[3] / n]) if n > 1e-9 else np.array([0.0, 0.0, 0.0, 1.0])
 
 
 class Placement:
@@ -37,16 +55,20 @@ class Placement:
         trans = trans.copy()
         if joints is not None:
             rot[joints] = feats[joints]
-        above = self.chain[:-1]
-        world = chain_rotation(rot, self.chain)
-        pelvis_feat = feats[self.pelvis] if joints is not None and self.pelvis in joints else \
-            multiply(conjugate(heading(world)), world)
+        above = np.array([0.0, 0.0, 0.0, 1.0])
+        for j in self.chain[:-1]:
+            above = mul(above, rot[j])
+        if joints is not None and self.pelvis in joints:
+            pelvis_feat = feats[self.pelvis]
+        else:
+            world = mul(above, rot[self.pelvis])
+            pelvis_feat = mul(inv(yaw_of(world)), world)
         yaw = slerp(self.yaw[prev], self.yaw[nxt], frac)
-        rot[self.pelvis] = multiply(conjugate(chain_rotation(rot, above)), multiply(yaw, pelvis_feat))
+        rot[self.pelvis] = mul(inv(above), mul(yaw, pelvis_feat))
         p, r = np.zeros(3), np.array([0.0, 0.0, 0.0, 1.0])
         for j in self.chain:
             p = p + rotate(r, trans[j])
-            r = multiply(r, rot[j])
+            r = mul(r, rot[j])
         target = self.floor[prev] + (self.floor[nxt] - self.floor[prev]) * frac
         trans[self.chain[0], [0, 2]] += target[[0, 2]] - p[[0, 2]]
         return rot, trans
