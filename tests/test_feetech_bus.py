@@ -223,6 +223,9 @@ def test_eeprom_writes_need_unlock_to_persist(emu, bus):
     emu.servos[2].power_cycle()
     assert bus.read_register(2, "Max_Temperature_Limit") == 70                   # lost: it was locked
 
+    emu.move(1, 1500)
+    emu.servos[1].power_cycle()
+    assert bus.read_register(1, "Present_Position") == 1500                     # the horn stays where it is
     bus.set_torque([1], True)
     bus.write_eeprom(1, "Max_Temperature_Limit", 60)    # torque off, unlock, write, lock
     bus.write_eeprom(1, "Homing_Offset", -1000)         # sign-magnitude, bit 11

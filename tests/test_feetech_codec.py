@@ -77,3 +77,22 @@ def test_sign_magnitude_round_trip(table_register, data):
 def test_status_names():
     assert status_names(STS, 0x24) == ("overheat", "overload")
     assert status_names(STS, 0x10) == ("bit 4",)
+
+
+@settings(deadline=None, max_examples=300)
+@given(st.binary(max_size=40), st.integers(0, 253), st.binary(max_size=20))
+def test_split_packet_fuzz(garbage, servo_id, params):
+    """Any byte stream: no exception, only checksum-valid packets; after 0xFF-free noise the packet is found."""
+    packet = codec.encode_packet(servo_id, codec.Instruction.WRITE, params)
+    stream, found = bytearray(garbage + packet), []
+    while True:
+        result, used = codec.split_packet(stream)
+        if used == 0:
+            break
+        del stream[:used]
+        if result is not None:
+            found.append(result)
+    for p in found:
+        assert codec.decode_packet(codec.encode_packet(p.id, p.code, p.params)) == p
+    if 0xFF not in garbage:
+        assert found[-1] == codec.Packet(servo_id, codec.Instruction.WRITE, params)

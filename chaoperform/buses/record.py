@@ -1,6 +1,7 @@
 """Record every bus command and reading to JSON lines; replay the commands into any back end.
 
-A log is one JSON object per line, flushed as it is written (a crash loses nothing already sent):
+A log (written anew on open) is one JSON object per line, flushed as it is written (a crash loses nothing
+already sent):
 
     {"format": "chaoperform.buslog/1", "t": 812.03, "op": "open", "inner": "feetech", "wall": "2026-..."}
     {"t": 812.04, "op": "set_torque", "ids": [1, 2], "enabled": true}
@@ -73,10 +74,10 @@ class RecordBus(Bus):
     def open(self) -> None:
         if self._file is not None:
             return
-        self.path.parent.mkdir(parents=True, exist_ok=True)
-        self._file = open(self.path, "w", encoding="utf-8")
         if self.inner is not None:
             self.inner.open()
+        self.path.parent.mkdir(parents=True, exist_ok=True)
+        self._file = open(self.path, "w", encoding="utf-8")
         self._file.write(json.dumps({"format": FORMAT, "t": round(time.monotonic(), 6), "op": "open",
                                      "inner": self.inner.kind if self.inner else None,
                                      "wall": datetime.now(timezone.utc).isoformat()}) + "\n")

@@ -43,9 +43,12 @@ class FeetechServo(EmulatedServo):
             self.publish()
 
     def power_cycle(self) -> None:
-        """Test knob: power off and on; unlocked EEPROM writes are kept, the rest is lost."""
+        """Test knob: power off and on; unlocked EEPROM writes are kept, the rest is lost; the horn stays put."""
+        position = self.position
         self.online = True
         self.reset(eeprom=True)
+        self.set(self.ROLES["goal"], round(position))
+        self.move_to(position)
 
     def write(self, address: int, data: bytes) -> None:
         super().write(address, data)

@@ -14,7 +14,6 @@ from typing import NamedTuple
 
 HEADER = b"\xff\xff"
 BROADCAST_ID = 0xFE
-MAX_ID = 0xFD
 
 
 class Instruction(IntEnum):
