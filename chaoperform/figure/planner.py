@@ -93,6 +93,7 @@ class Planner:
         self.upper = np.asarray(figure.upper, dtype=float)
         self.max_speed = np.asarray(figure.max_speed, dtype=float)
         self.max_accel = np.asarray(figure.max_accel, dtype=float)
+        self._half_inv_accel = 0.5 / self.max_accel
         self.n = len(self.lower)
         self.tempo = self._valid_tempo(tempo)
         self.queue: deque[tuple[np.ndarray, float]] = deque()
@@ -223,11 +224,14 @@ class Planner:
         adt = self.max_accel * dt
         y = np.minimum(np.maximum(y, lo), hi)
         track = (y - q) / dt
-        to_y, up, down = _braking_speed(np.stack([np.abs(y - q), hi - q, q - lo]), adt, dt)
-        exact = (np.abs(track) <= vmax) & (np.abs(track - self.v) <= adt) & (track <= up) & (-track <= down)
+        speed = np.abs(track)
+        # (|v| + adt/2)^2 / 2a bounds the braking distance from v (whole ticks), so this keeps a stop in range
+        room = np.where(track > 0, hi - q, q - lo)
+        exact = (speed <= vmax) & (np.abs(track - self.v) <= adt) & ((speed + adt / 2) ** 2 * self._half_inv_accel <= room)
         if exact.all():
             self.q, self.v = y, track
             return
+        to_y, up, down = _braking_speed(np.stack([np.abs(y - q), hi - q, q - lo]), adt, dt)
         v = yd + np.minimum(np.maximum(track - yd, -to_y), to_y)
         v = np.minimum(np.maximum(v, np.maximum(-down, -vmax)), np.minimum(up, vmax))
         v = np.where(exact, track, np.minimum(np.maximum(v, self.v - adt), self.v + adt))
