@@ -431,7 +431,7 @@ def _groups(path: Path, data: dict[str, Any], servos: list[Servo], axes: np.ndar
             if not isinstance(joints, list) or not joints or not all(isinstance(j, str) and j for j in joints):
                 raise InputError(path, f"{where}.source.{family}", "expected a list of source joint names, parent first")
             sources[family] = tuple(joints)
-        singular = _number(path, f"{where}.singular", row.get("singular", 0.15), positive=True)
+        singular = _number(path, f"{where}.singular", row.get("singular", 0.25), positive=True)
         groups.append(Group(tuple(idx), euler, sources, singular))
     unmapped = [servos[i].name for i in range(len(servos)) if i not in owner]
     if unmapped:

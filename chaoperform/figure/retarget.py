@@ -8,8 +8,9 @@ with the skeleton family's rest frames (robots/skeletons/FAMILY.toml):
 
 One-servo groups take the swing-twist angle about the servo axis. Two- and three-servo groups take Euler
 angles in servo order (proper sequences such as YXY drop the twist about the child bone). Each Euler group
-has two solutions; the retargeter keeps the one nearest its previous output (limit violations penalised),
-holds and blends the first angle near the gimbal singularity, and clamps every servo to its limits.
+has two solutions; the retargeter keeps the one nearest its previous output (limit violations penalised,
+smaller dropped twist breaking ties), holds the first angle near the gimbal singularity and blends back
+outside it (group `singular`, rad of |sin| or |cos| of the middle angle), and clamps every servo to its limits.
 """
 
 from __future__ import annotations
@@ -230,7 +231,6 @@ class Retargeter:
                 basis[g, 0] = fig.axes[group.servos[0]]
         self._used = self._slots >= 0
         self._proper = proper
-        self._twist_into_first = proper & self._dropped
         self._linear, self._offset, self._scale = self._extraction(basis, proper)
         self._e_i, self._e_j, self._e_m = basis[:, 0], basis[:, 1], basis[:, 2]
         self._skew_i = np.cross(self._e_i[:, None, :], -np.eye(3)[None])  # skew_i @ x = e_i x x
@@ -327,11 +327,10 @@ class Retargeter:
         chosen = angles[np.arange(len(pick)), pick]
         blend = self._euler & (weight < 1.0)
         if blend.any():
-            # proper two-servo groups (shoulders): near a straight limb only a + c (the limb's twist) is defined;
-            # take it into the first servo, which then sets the elbow plane. Others: hold the previous first angle.
+            # near the gimbal pole the first angle is undefined: hold the previous one, blend back outside,
+            # and solve the other angles exactly for it
             a_prev = prev[:, 0] * self._signs[:, 0]
-            a = np.where(self._twist_into_first, chosen[:, 0] + (1.0 - weight) * chosen[:, 2],
-                         a_prev + weight * _wrap(chosen[:, 0] - a_prev))
+            a = a_prev + weight * _wrap(chosen[:, 0] - a_prev)
             chosen = np.where(blend[:, None], self._given_first(m, _wrap(a)[:, None])[:, 0], chosen)
         values = np.clip(chosen * self._signs, self._lo, self._hi)
         out = self.previous.copy()
