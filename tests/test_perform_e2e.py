@@ -215,7 +215,7 @@ def test_original_cue_returns_to_the_source_order(performance):
         assert error[hit] < 0.12, f"keyframe {k}: nearest goal is {error[hit]:.3f} rad away"
         position += hit + 1
     played = [r["index"] for r in performance["log"] if r["type"] == "keyframe"
-              and r["generation"] >= 1 and not r["inserted"]]
+              and r["generation"] >= 1 and r["cell"] is not None]
     assert played[:3] == [0, 1, 2]
 
 

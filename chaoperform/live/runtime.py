@@ -185,7 +185,6 @@ class Runtime:
         previous = self._install_signals()
         try:
             self._arm(present, 0.0)
-            self._event("soft_start", present=present, target=first)
             self._soft_start(first, 0.0)
             rt = make_realtime(self.s.realtime)
             self.realtime_note = rt.note
@@ -265,11 +264,11 @@ class Runtime:
                 self._finish_stop(t)
 
     # --- phases ------------------------------------------------------------------------------------
-    def _enter(self, phase: str, t: float) -> None:
+    def _enter(self, phase: str, t: float, **fields) -> None:
         self.phase = phase
         self._phase_t0 = t
         self.phase_times.setdefault(phase, round(t, 4))
-        self._event(phase)
+        self._event(phase, **fields)
 
     def _soft_start(self, target: np.ndarray, t: float) -> None:
         ramp = Planner(self.figure, self.s.rate_hz, 60.0)
@@ -277,7 +276,7 @@ class Runtime:
         ramp.reset(start, t)
         ramp.push(target, ramp_beats(start, target, self.max_speed, self.s.soft_start_speed))
         self._source = ramp
-        self._enter("soft_start", t)
+        self._enter("soft_start", t, present=start, target=target)
 
     def _begin_brake(self, t: float) -> None:
         cue = self.board.stop_cue

@@ -1,0 +1,209 @@
+"""The runtime in-process on a dry-run record bus: soft start, stop sequence, re-arm, monitor, gate-only bus."""
+
+from __future__ import annotations
+
+import json
+import threading
+import time
+
+import numpy as np
+import pytest
+
+from chaoperform.buses import open_bus
+from chaoperform.buses.base import ServoState
+from chaoperform.figure.definition import load_figure
+from chaoperform.figure.gate import SafeSetpoint, SafetyGate
+from chaoperform.live.busworker import BusWorker
+from chaoperform.live.clock import Pacer
+from chaoperform.live.cues.base import Cue, CueBoard
+from chaoperform.live.driver import PieceDriver
+from chaoperform.live.log import ShowLog, read_log
+from chaoperform.live.lookahead import Lookahead
+from chaoperform.live.monitor import Monitor
+from chaoperform.live.piece import PieceSource
+from chaoperform.live.runtime import Runtime, Settings
+from chaoperform.show import load_show
+from tests.conftest import REPO
+
+
+@pytest.fixture(scope="module")
+def figure():
+    return load_figure("marionette")
+
+
+@pytest.fixture(scope="module")
+def demo():
+    return load_show(REPO / "shows" / "demo.toml")
+
+
+def perform(figure, demo, tmp_path, settings: Settings, operator=None):
+    """Run the demo piece on a dry-run record bus; `operator(runtime, board)` runs beside the loop."""
+    piece = PieceSource(demo.pieces["port_de_bras"], demo.variation, figure)
+    lookahead = Lookahead({"port_de_bras": piece}, "port_de_bras", 6)
+    lookahead.start()
+    board = CueBoard()
+    bus = open_bus("record", figure, path=str(tmp_path / "bus.jsonl"))
+    log = ShowLog(tmp_path / "show.jsonl", {"figure": figure.name, "servos": list(figure.names),
+                                            "rate_hz": settings.rate_hz})
+    gate = SafetyGate(figure, rate_hz=settings.rate_hz)
+    driver = PieceDriver(figure, lookahead, demo.tempo, settings.rate_hz, log, demo.variation.system,
+                         (gate.lower, gate.upper))
+    runtime = Runtime(figure, bus, driver, board, log, settings, gate)
+    helper = None
+    if operator is not None:
+        helper = threading.Thread(target=operator, args=(runtime, board), daemon=True)
+        helper.start()
+    try:
+        summary = runtime.run()
+    finally:
+        lookahead.close()
+        log.close()
+        bus.close()
+    if helper is not None:
+        helper.join(5)
+    bus_log = [json.loads(line) for line in (tmp_path / "bus.jsonl").read_text().splitlines()]
+    header, records = read_log(tmp_path / "show.jsonl")
+    return runtime, summary, bus_log, list(records)
+
+
+def wait_phase(runtime, phase: str, timeout: float = 10.0) -> None:
+    deadline = time.monotonic() + timeout
+    while runtime.phase != phase and time.monotonic() < deadline:
+        time.sleep(0.01)
+    assert runtime.phase == phase, f"never reached {phase} (now {runtime.phase})"
+
+
+def test_duration_ends_in_the_safe_state(figure, demo, tmp_path):
+    runtime, summary, bus_log, records = perform(figure, demo, tmp_path, Settings(duration=1.5, safe_pose_speed=0.6, realtime=False))
+    assert summary.stop_reason == "duration"
+    assert summary.stop_latency_ticks is not None and summary.stop_latency_ticks <= 2.0
+    assert summary.lateness["ticks"] > 150
+    ops = [r["op"] for r in bus_log]
+    first_torque = ops.index("set_torque")
+    # goals := present before torque on; every later goal after it
+    assert ops[:first_torque] == ["open", "read_state", "write_goals"]
+    goals = [r["goals"] for r in bus_log if r["op"] == "write_goals"]
+    safe = {str(s.id): int(t) for s, t in zip(figure.servos, figure.to_ticks(figure.safe_pose))}
+    assert all(abs(goals[-1][k] - v) <= 2 for k, v in safe.items())
+    last = [r for r in bus_log if r["op"] == "set_torque"][-1]
+    assert last["enabled"] is False and set(last["ids"]) == {s.id for s in figure.servos if s.on_stop == "torque_off"}
+    phases = [r["event"] for r in records if r["type"] == "event"]
+    for phase in ("soft_start", "run", "stop_requested", "braking", "safe_pose", "settle", "stopped", "safe_state"):
+        assert phase in phases
+    assert phases.index("braking") < phases.index("safe_pose") < phases.index("stopped")
+    # every setpoint was logged, and they step within the speed limits
+    angles = np.array([r["angles"] for r in records if r["type"] == "setpoint"])
+    assert summary.lateness["ticks"] - 2 <= len(angles) <= summary.lateness["ticks"]
+    assert np.all(np.abs(np.diff(angles, axis=0)) <= figure.max_speed * 0.02 + 1e-6)
+
+
+def test_stop_rearm_and_final_stop(figure, demo, tmp_path):
+    def operator(runtime, board):
+        wait_phase(runtime, "run")
+        time.sleep(0.5)
+        board.post(Cue("stop", source="osc test"))
+        wait_phase(runtime, "stopped")
+        board.post(Cue("rearm", source="osc test"))
+        wait_phase(runtime, "run")
+        time.sleep(0.3)
+        board.request_stop(Cue("stop", source="signal SIGTERM"))   # final: no rearm after a signal
+        wait_phase(runtime, "stopped")
+        board.post(Cue("rearm", source="osc test"))
+
+    runtime, summary, bus_log, records = perform(
+        figure, demo, tmp_path, Settings(safe_pose_speed=0.6, soft_start_speed=0.6, realtime=False, rearm_window=3.0), operator)
+    events = [r["event"] for r in records if r["type"] == "event"]
+    assert events.count("soft_start") == 2 and events.count("safe_state") == 2 and "rearm" in events
+    assert summary.stop_reason == "signal SIGTERM"
+    rearms = [r for r in records if r["type"] == "cue" and r["cue"] == "rearm"]
+    assert rearms[0]["accepted"] and (len(rearms) == 1 or not rearms[1]["accepted"])
+    # re-arming put goals at the present position before torque came back on
+    ops = [r["op"] for r in bus_log]
+    second_on = [i for i, r in enumerate(bus_log) if r["op"] == "set_torque" and r["enabled"]][1]
+    assert ops[second_on - 1] == "write_goals" and ops[second_on - 2] == "read_state"
+
+
+def test_cues_reach_planner_and_stream(figure, demo, tmp_path):
+    def operator(runtime, board):
+        wait_phase(runtime, "run")
+        board.post(Cue("tempo", 120.0, "test"))
+        board.post(Cue("system", "rossler", "test"))
+        board.post(Cue("piece", "nowhere", "test"))
+        board.post(Cue("original", None, "test"))
+        time.sleep(2.0)
+        board.post(Cue("freeze", None, "test"))
+        time.sleep(0.6)
+        board.request_stop(Cue("stop", source="test"))
+
+    runtime, summary, _, records = perform(figure, demo, tmp_path, Settings(safe_pose_speed=0.6, soft_start_speed=0.6, realtime=False), operator)
+    cues = {r["cue"]: r for r in records if r["type"] == "cue"}
+    assert cues["tempo"]["accepted"] and cues["system"]["accepted"] and cues["original"]["accepted"]
+    assert not cues["piece"]["accepted"] and "no piece" in cues["piece"]["note"]
+    assert runtime.driver.planner.tempo == 120.0 and runtime.driver.system == "rossler"
+    played = [r["index"] for r in records if r["type"] == "keyframe" and r["generation"] >= 2 and r["cell"] is not None]
+    assert played[:2] == [0, 1]
+    freeze_t = cues["freeze"]["t"]
+    run = [(r["t"], r["angles"]) for r in records if r["type"] == "setpoint" and r["phase"] == "run"]
+    still = np.array([a for t, a in run if t > freeze_t + 0.4])
+    assert len(still) > 5 and np.abs(still - still[0]).max() < 1e-9
+
+
+def test_monitor_levels(figure):
+    monitor = Monitor(figure, {"temperature_warn": 50.0})
+    assert monitor.limits["temperature_warn"] == 50.0 and monitor.limits["temperature_stop"] == 72.0
+
+    def reading(temp, load=0.0, error=0, t=0.0):
+        return {1: ServoState(1, 2048, temp, load, 12.0, error, ("overheat",) if error else (), t)}
+
+    assert monitor.assess(reading(40)).level == "ok"
+    assert monitor.assess(reading(52)).level == "warn"
+    assert monitor.assess(reading(66)).level == "slow"
+    assert monitor.assess(reading(55)).level == "slow"      # hysteresis: still above warn
+    assert monitor.assess(reading(45)).level == "ok"
+    fresh = Monitor(figure)
+    # a brief load peak is smoothed away; a sustained overload stops
+    assert fresh.assess(reading(30, 0.0, t=0.0)).level == "ok"
+    assert fresh.assess(reading(30, 1.0, t=0.05)).level == "ok"
+    level = "ok"
+    for k in range(2, 40):
+        level = fresh.assess(reading(30, 1.0, t=0.05 * k)).level
+    assert level == "stop"
+    assert fresh.assess(reading(30, 0.0, t=3.0)).level == "stop"   # latched
+    assert Monitor(figure).assess(reading(30, 0.0, error=0x04)).level == "stop"
+
+
+def test_bus_takes_only_gated_setpoints(figure, tmp_path):
+    bus = open_bus("record", figure, path=str(tmp_path / "bus.jsonl"))
+    worker = BusWorker(bus, figure)
+    with pytest.raises(TypeError, match="SafeSetpoint"):
+        worker.submit(np.zeros(len(figure.ids)), 0)
+    with pytest.raises(TypeError, match="SafeSetpoint"):
+        worker.command("goals", np.zeros(len(figure.ids)))
+    with pytest.raises(TypeError):
+        SafeSetpoint(np.zeros(len(figure.ids)), 0.0, figure.name)
+    gate = SafetyGate(figure)
+    worker.start()
+    safe, _ = gate.filter(np.full(len(figure.ids), 10.0), 0.01)     # far outside every limit
+    worker.submit(safe, 1)
+    worker.command("read").wait(2.0)
+    worker.close()
+    bus.close()
+    goals = [json.loads(line) for line in (tmp_path / "bus.jsonl").read_text().splitlines()]
+    written = figure.from_ticks(np.array([int(v) for v in next(r for r in goals if r["op"] == "write_goals")["goals"].values()]))
+    assert np.all(written <= figure.upper + 1e-3)
+
+
+def test_pacer_skips_missed_deadlines():
+    pacer = Pacer(100.0, spin_us=200)
+    pacer.start()
+    starts = []
+    for k in range(20):
+        starts.append(pacer.wait())
+        if k == 5:
+            time.sleep(0.035)       # overrun by three and a half periods
+    stats = pacer.stats()
+    assert stats["ticks"] == 20 and stats["missed"] >= 2
+    assert stats["max_us"] >= 20_000
+    assert stats["p50_us"] < 5_000
+    # after the overrun the loop is back on the grid, not catching up in a burst
+    assert all(b - a >= 5_000_000 for a, b in zip(starts[7:], starts[8:]))
