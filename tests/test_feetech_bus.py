@@ -300,3 +300,20 @@ def test_the_feetech_figure_on_the_emulator_and_on_the_sim():
         sim.advance(1.5)
         state = sim.read_state(ids)
     assert np.abs(figure.from_ticks([state[i].position for i in ids]) - target).max() < 0.02
+
+
+def test_configure_sets_and_persists_the_startup_registers(emu, bus):
+    servo = emu.servos[2]
+    servo.set("Return_Delay_Time", 250)             # 500 us before every reply
+    servo.set("Response_Status_Level", 0)           # no replies to writes
+    servo.set("Unloading_Condition", 0)             # faults would not cut the torque
+    servo.flash[:] = servo.memory[: len(servo.flash)]
+    changes = bus.configure([1, 2], limits={2: (3000, 1000)}, profile=(800, 20))
+    assert any("servo 2: Response_Status_Level 0 -> 1" in c for c in changes)
+    assert any("servo 2: Return_Delay_Time 250 -> 0" in c for c in changes)
+    assert any("servo 2: Unloading_Condition 0 -> 44" in c for c in changes)
+    assert not any(c.startswith("servo 1:") for c in changes)                   # already as wanted
+    assert bus.limits == {1: (0, 4095), 2: (1000, 3000)}
+    servo.power_cycle()
+    assert bus.read_register(2, "Max_Position_Limit") == 3000 and bus.read_register(2, "Response_Status_Level") == 1
+    assert bus.configure([1, 2], limits={2: (1000, 3000)}) == []

@@ -18,7 +18,7 @@ from __future__ import annotations
 
 import threading
 import time
-from collections.abc import Iterable, Iterator, Sequence
+from collections.abc import Iterable, Iterator, Mapping, Sequence
 from contextlib import contextmanager
 
 import scservo_sdk as scs
@@ -27,7 +27,7 @@ from scservo_sdk import scservo_def
 from chaoperform.buses.base import CommandRejected, HardwareError, ServoInfo, ServoState
 from chaoperform.buses.feetech import codec
 from chaoperform.buses.feetech.codec import Instruction, Packet
-from chaoperform.buses.feetech.models import lookup, model_name, status_names
+from chaoperform.buses.feetech.models import lookup, model_name, status_bits, status_names
 from chaoperform.buses.sdk_bus import SdkBus
 from chaoperform.buses.serial_port import CheckedPort
 from chaoperform.errors import InputError
@@ -35,6 +35,7 @@ from chaoperform.errors import InputError
 _SDK_LOCK = threading.Lock()  # guards scservo_def.SCS_END, a module global of the SDK
 STATE_FIRST, STATE_LAST = "Present_Position", "Status"  # one sync read covers position..status
 SDK_BAUDS = (4800, 9600, 14400, 19200, 38400, 57600, 115200, 128000, 250000, 500000, 1000000)
+UNLOAD = ("overheat", "overcurrent", "overload")  # faults that must switch the torque off
 DEFAULT_TIMEOUT_MS = 50.0  # LeRobot's patch of the SDK's 34 ms packet timeout, which slow adapters miss
 
 
@@ -60,6 +61,7 @@ class FeetechBus(SdkBus):
         self.lock = self.table.extra["lock_register"]
         self.voltage_unit = float(self.table.extra["voltage_unit"])
         self._state_start, self._state_len = self.table.span(STATE_FIRST, STATE_LAST)
+        self.limits: dict[int, tuple[int, int]] = {}  # (min, max) position limits in ticks, read by configure()
 
     # -- Bus interface ------------------------------------------------------------------------------------
 
@@ -88,19 +90,49 @@ class FeetechBus(SdkBus):
 
     def write_eeprom(self, servo_id: int, name: str, value: int) -> None:
         """Torque off, unlock, write, lock, read back. Torque stays off afterwards."""
-        def eeprom() -> None:
-            self._write(servo_id, "Torque_Enable", 0)
-            self._write(servo_id, self.lock, 0)
-            try:
-                self._write(servo_id, name, value)
-            finally:
-                self._write(servo_id, self.lock, 1)
-            stored = self._read(servo_id, name)
-            if stored != value:
-                raise CommandRejected(servo_id, 0, f"{name} reads back {stored} after writing {value}")
-        self._call(eeprom)
+        self._call(self._eeprom, servo_id, name, value)
+
+    def configure(self, ids: Iterable[int], *, limits: Mapping[int, tuple[int, int]] | None = None,
+                  profile: tuple[int, int] | None = None) -> list[str]:
+        """Startup configuration; returns what was changed (EEPROM changes switch the torque off and persist).
+
+        Response_Status_Level 1 (replies to writes too), Return_Delay_Time 0, position mode, Unloading_Condition
+        with overheat, overcurrent and overload, position limits = `limits[id]` (ticks) where given, else read
+        and kept in `self.limits`; `profile` = (velocity, acceleration) as in set_profile()."""
+        return self._call(self._configure, list(ids), dict(limits or {}), profile)
 
     # -- owner-thread side (SdkBus hooks) -----------------------------------------------------------------
+
+    def _eeprom(self, servo_id: int, name: str, value: int, reply: bool = True) -> None:
+        """reply=False: writes without waiting for replies (a servo at Response_Status_Level 0), then reads back."""
+        for register, data in (("Torque_Enable", 0), (self.lock, 0), (name, value), (self.lock, 1)):
+            self._write(servo_id, register, data, reply)
+        stored = self._read(servo_id, name)
+        if stored != value:
+            raise CommandRejected(servo_id, 0, f"{name} reads back {stored} after writing {value}")
+
+    def _configure(self, ids: list[int], limits: dict[int, tuple[int, int]],
+                   profile: tuple[int, int] | None) -> list[str]:
+        changes: list[str] = []
+        unload = sum(1 << bit for bit, name in status_bits(self.table).items() if name in UNLOAD)
+        for servo_id in ids:
+            wanted = {"Response_Status_Level": 1, "Return_Delay_Time": 0,
+                      "Unloading_Condition": self._read(servo_id, "Unloading_Condition") | unload}
+            if "Operating_Mode" in self.table:
+                wanted["Operating_Mode"] = 0
+            if servo_id in limits:
+                wanted["Min_Position_Limit"], wanted["Max_Position_Limit"] = sorted(int(v) for v in limits[servo_id])
+            for name, value in wanted.items():
+                old = self._read(servo_id, name)
+                if old != value:
+                    self._eeprom(servo_id, name, value, reply=name != "Response_Status_Level")
+                    changes.append(f"servo {servo_id}: {name} {old} -> {value}")
+            self.limits[servo_id] = (self._read(servo_id, "Min_Position_Limit"),
+                                     self._read(servo_id, "Max_Position_Limit"))
+            if profile is not None:
+                self._write(servo_id, "Acceleration", profile[1])
+                self._write(servo_id, "Goal_Velocity", profile[0])
+        return changes
 
     def _make_packets(self) -> object:
         return scs.PacketHandler(int(self.table.protocol))
@@ -163,12 +195,17 @@ class FeetechBus(SdkBus):
                                 f"read servo {servo_id} {name}")
         return self.table.decode(reg, packet.params)
 
-    def _write(self, servo_id: int, name: str, value: int) -> None:
+    def _write(self, servo_id: int, name: str, value: int, reply: bool = True) -> None:
         reg = self.table[name]
         if not reg.writable:
             raise ValueError(f"{name} is read-only")
-        self._transact(servo_id, Instruction.WRITE, bytes((reg.address,)) + self._encode(reg, value), 0,
-                       f"write servo {servo_id} {name}={value}")
+        data = self._encode(reg, value)
+        what = f"write servo {servo_id} {name}={value}"
+        if reply:
+            self._transact(servo_id, Instruction.WRITE, bytes((reg.address,)) + data, 0, what)
+        else:
+            self._check(self._sdk(lambda: self._packets.writeTxOnly(self._port, servo_id, reg.address, reg.size,
+                                                                     list(data))), what)
 
     def _state(self, servo_id: int, packet: Packet) -> ServoState:
         values = self.table.decode_block(self._state_start, packet.params)
