@@ -134,7 +134,7 @@ def test_nothing_unsafe_leaves_the_gate():
     assert refused == int((~np.isfinite(postures).all(axis=1)).sum()) == 1_000
 
     out = np.asarray(out)
-    assert len(out) >= 100_000
+    assert len(out) >= 150_000
     outside = sum(check.outside(q) for q in out)
     colliding = sum(check.colliding(q) for q in out)
     assert outside == 0
@@ -142,4 +142,4 @@ def test_nothing_unsafe_leaves_the_gate():
     steps = np.abs(np.diff(out, axis=0))
     assert np.all(steps <= figure.max_speed * 2 * period + 1e-9)  # never a jump
     counts = control.gate.counts
-    assert counts["collision"] > 100 and counts["limit"] > 1_000 and counts["invalid"] == 1_000
+    assert counts["collision"] > 1_000 and counts["limit"] > 1_000 and counts["invalid"] == 1_000
