@@ -163,3 +163,20 @@ def test_bad_keyframes_and_tempi_are_refused(figure):
     beyond = figure.upper + 1.0
     planner.push(beyond)
     assert np.array_equal(planner.queue[0][0], figure.upper)  # targets are clipped to the servo limits
+
+
+def test_reset_after_stop_starts_afresh_and_replan_keeps_hold(figure):
+    keys = _keyframes(figure, 4, 0.1, seed=8)
+    planner = _queued(figure, keys, 120.0)
+    _run(planner, np.arange(1, 20) * 0.01)
+    planner.stop(0.19)
+    _run(planner, np.arange(20, 200) * 0.01)
+    assert planner.stopped
+    planner.reset(planner.q, 2.0)
+    planner.push(keys[0])
+    after = _run(planner, 2.0 + np.arange(1, 200) * 0.01)
+    np.testing.assert_allclose(after[-1], keys[0], atol=1e-6)
+    planner.push(keys[1])
+    planner.hold(4.0)
+    planner.replan(after[-1], 4.0, lambda angles: True)
+    assert planner.mode == "hold" and len(planner.queue) == 1

@@ -97,13 +97,13 @@ class Planner:
         self.n = len(self.lower)
         self.tempo = self._valid_tempo(tempo)
         self.queue: deque[tuple[np.ndarray, float]] = deque()
-        self.mode = "run"  # "run" | "hold" (finish the segment, take no new keyframe) | "freeze" | "stop"
         self.reset(np.asarray(figure.safe_pose, dtype=float), 0.0)
 
     # --- state -------------------------------------------------------------------------------------
     def reset(self, position, t: float) -> None:
-        """Start at rest at `position` (e.g. the present position read from the bus) at time t."""
+        """Start afresh (mode "run", queue kept) at rest at `position`, e.g. the present position read from the bus."""
         position = self._valid_angles(position)
+        self.mode = "run"  # "run" | "hold" (finish the segment, take no new keyframe) | "freeze" | "stop"
         self.q = position.copy()
         self.v = np.zeros(self.n)
         self.rest = position.copy()
@@ -158,7 +158,7 @@ class Planner:
         self.mode = "freeze"
 
     def stop(self, t: float) -> None:
-        """Decelerate now within the acceleration limits, drop the queue and stay (`stopped` once at rest)."""
+        """Decelerate now within the acceleration limits, drop the queue and stay until `reset`."""
         self._brake()
         self.queue.clear()
         self.mode = "stop"
@@ -173,7 +173,9 @@ class Planner:
 
         The target under way is abandoned; queued keyframes for which `is_safe(angles)` is False are dropped.
         """
+        mode = self.mode
         self.reset(position, t)
+        self.mode = mode
         if is_safe is not None:
             while self.queue and not is_safe(self.queue[0][0]):
                 self.queue.popleft()
