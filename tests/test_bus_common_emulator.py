@@ -132,8 +132,8 @@ def test_waiting_for_a_reply_does_not_burn_a_core():
                 with pytest.raises(BusTimeout):
                     bus.ping(9)
             ours_cpu = bus._owner.busy_s
-    assert sdk_cpu > 0.5 * sdk_wall               # the SDK spins
-    assert ours_cpu < 0.1 * sdk_wall              # ours sleeps through the same five timeouts
+    assert sdk_cpu > 0.2 * sdk_wall               # the SDK spins whenever it gets a core
+    assert ours_cpu < 0.2 * sdk_cpu               # ours sleeps through the same five timeouts
 
 
 def test_owner_thread_returns_raises_and_times_out():

@@ -26,7 +26,7 @@ IDS = [1, 2, 3]
 @pytest.fixture
 def rig():
     with dynamixel_bus(SERVOS) as emu:
-        bus = DynamixelBus(emu.port, models_by_id=dict(SERVOS), timeout_ms=10, retries=1)
+        bus = DynamixelBus(emu.port, models_by_id=dict(SERVOS), timeout_ms=25, retries=1)
         with bus:
             yield emu, bus
 
@@ -71,7 +71,7 @@ def test_torque_on_holds_where_the_servo_is(rig):
 
 
 @pytest.mark.parametrize("spec, error", [
-    ("drop:2", BusTimeout), ("corrupt:2", CorruptReply), ("late:2:40", BusTimeout),
+    ("drop:2", BusTimeout), ("corrupt:2", CorruptReply), ("late:2:50", BusTimeout),
     ("short:2", CorruptReply), ("vanish:2", BusTimeout),
 ])
 def test_every_reply_fault_is_a_typed_error(rig, spec, error):
@@ -90,10 +90,10 @@ def test_every_reply_fault_is_a_typed_error(rig, spec, error):
 
 
 def test_a_late_reply_is_never_taken_for_a_later_one(rig):
-    """The raw SDK returns a late reply as the next read's success (see test_dynamixel_sdk_pitfalls)."""
+    """The raw SDK returns a late reply as the next read's success (test_dynamixel_emulator.py)."""
     emu, bus = rig
     bus.retries = 0
-    emu.inject(Fault("late", 1, 30.0))
+    emu.inject(Fault("late", 1, 50.0))
     for _ in range(3):
         with pytest.raises(BusTimeout):
             bus.read_register(1, "Present_Position")

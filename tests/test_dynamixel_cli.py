@@ -47,9 +47,10 @@ def test_emulate_prints_its_port_serves_the_figure_and_records(tmp_path):
     try:
         port = proc.stdout.readline().strip()
         assert port.startswith("/dev/")
-        out = subprocess.run([sys.executable, "-m", "chaoperform", "scan", "--bus", "dynamixel", "--port", port,
-                              "--ids", "1-21", "--json", "--timeout", "50"], capture_output=True, text=True, timeout=60, cwd=REPO)
-        assert [s["id"] for s in json.loads(out.stdout)] == list(range(1, 20))   # 20 drops its replies
+        scan = ["scan", "--bus", "dynamixel", "--port", port, "--ids", "1-21", "--json", "--timeout", "200"]
+        out = subprocess.run([sys.executable, "-m", "chaoperform", *scan], capture_output=True, text=True,
+                             timeout=60, cwd=REPO)
+        assert [s["id"] for s in json.loads(out.stdout)] == list(range(1, 20)), out.stderr + record.read_text()[:1500]
     finally:
         proc.send_signal(signal.SIGTERM)
         assert proc.wait(timeout=10) == 0

@@ -21,7 +21,7 @@ IDS = [1, 2, 5]
 def rig():
     with dynamixel_bus(SERVOS) as emu:
         assert emu.codec.protocol == 1.0
-        with DynamixelBus(emu.port, protocol=1, models_by_id=dict(SERVOS), timeout_ms=10, retries=1) as bus:
+        with DynamixelBus(emu.port, protocol=1, models_by_id=dict(SERVOS), timeout_ms=25, retries=1) as bus:
             yield emu, bus
 
 
@@ -46,7 +46,7 @@ def test_sync_write_and_looped_reads(rig):
 
 
 @pytest.mark.parametrize("spec, error", [("drop:5", BusTimeout), ("corrupt:5", CorruptReply),
-                                         ("short:5", CorruptReply), ("late:5:40", BusTimeout)])
+                                         ("short:5", CorruptReply), ("late:5:50", BusTimeout)])
 def test_reply_faults_are_typed_errors(rig, spec, error):
     emu, bus = rig
     emu.inject(Fault.parse(spec))

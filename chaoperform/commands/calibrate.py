@@ -35,7 +35,7 @@ from rich.live import Live
 from rich.table import Table
 
 from chaoperform.buses import open_bus
-from chaoperform.buses.base import BusError, PortLost
+from chaoperform.buses.base import BusError, BusTimeout, PortLost
 from chaoperform.errors import InputError
 
 NAME = "calibrate"
@@ -98,6 +98,14 @@ class Lines:
         if line is None:
             raise InputError("stdin", None, "input ended before the calibration was finished")
         return True
+
+
+def _answers(bus, servo_id: int) -> bool:
+    try:
+        bus.ping(servo_id)
+    except BusTimeout:
+        return False
+    return True
 
 
 def _positions(bus, ids: list[int]) -> dict[int, int]:
@@ -222,7 +230,7 @@ def run(args: argparse.Namespace) -> int:
     kept = {k: v for k, v in kept.items() if k not in names}
     try:
         with open_bus(None, figure, args.port, args.baud) as bus:
-            missing = sorted(set(ids) - {s.id for s in bus.scan(ids)})
+            missing = [servo_id for servo_id in ids if not _answers(bus, servo_id)]
             if missing:
                 raise InputError(figure.path, "servo.id", f"servo id(s) {missing} do not answer on the bus")
             if not args.yes and lines.wait(f"Torque goes OFF on {len(ids)} servo(s): support the figure. "
