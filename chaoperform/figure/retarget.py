@@ -231,6 +231,10 @@ class Retargeter:
                 basis[g, 0] = fig.axes[group.servos[0]]
         self._used = self._slots >= 0
         self._proper = proper
+        self._tait_bryan = (self._euler & ~proper).astype(float)
+        self._flip = self._euler.astype(float)
+        self._twist_cost = (TWIST_WEIGHT * self._dropped)[:, None]
+        self._flat_slots = self._slots[self._used]
         self._linear, self._offset, self._scale = self._extraction(basis, proper)
         self._e_i, self._e_j, self._e_m = basis[:, 0], basis[:, 1], basis[:, 2]
         self._skew_i = np.cross(self._e_i[:, None, :], -np.eye(3)[None])  # skew_i @ x = e_i x x
@@ -289,17 +293,22 @@ class Retargeter:
         return m @ self._child_frames
 
     def _candidates(self, m: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
-        """Both Euler solutions (..., G, 2, 3) and the singularity measure (..., G) of each group."""
+        """Both Euler solutions (..., G, 2, 3) and the singularity measure (..., G) of each group.
+
+        The second solution is (a + pi, -b, c + pi) for proper sequences, (a + pi, pi - b, c + pi) for
+        Tait-Bryan ones; one-servo groups repeat their twist angle.
+        """
         e = (m.reshape(m.shape[:-2] + (1, 9)) @ self._linear)[..., 0, :] + self._offset
         s = np.hypot(e[..., 0], e[..., 1])
         a = self._scale * np.arctan2(e[..., 2], e[..., 3])
-        b = np.where(self._proper, np.arctan2(s, e[..., 6]), np.arctan2(e[..., 6], s))
+        b = np.arctan2(np.where(self._proper, s, e[..., 6]), np.where(self._proper, e[..., 6], s))
         c = np.arctan2(e[..., 4], e[..., 5])
-        euler = self._euler
-        other = np.stack([np.where(euler, _wrap(a + math.pi), a),
-                          np.where(self._proper, -b, np.where(euler, _wrap(math.pi - b), b)),
-                          np.where(euler, _wrap(c + math.pi), c)], axis=-1)
-        return np.stack([np.stack([a, b, c], axis=-1), other], axis=-2), s
+        out = np.empty(a.shape + (2, 3))
+        out[..., 0, 0], out[..., 0, 1], out[..., 0, 2] = a, b, c
+        out[..., 1, 0] = a - self._flip * np.copysign(math.pi, a)
+        out[..., 1, 1] = self._tait_bryan * np.copysign(math.pi, b) - b
+        out[..., 1, 2] = c - np.copysign(math.pi, c)
+        return out, s
 
     def _given_first(self, m: np.ndarray, a: np.ndarray) -> np.ndarray:
         """(a, b, c) with R = R_i(a) R_j(b) R_m(c) closest to m (..., G, 3, 3) for first angles a (..., G, K)."""
@@ -317,24 +326,22 @@ class Retargeter:
 
     def _select(self, m: np.ndarray, angles: np.ndarray, singular: np.ndarray) -> np.ndarray:
         """One frame: pick a solution per group, blend near singularities, clamp; returns servo angles."""
-        prev = np.where(self._used, self.previous[self._slots], 0.0)
+        prev = self.previous[self._slots]  # padding slots have sign 0 and cost the same for both solutions
         values = angles * self._signs[:, None, :]  # (G, 2, 3)
-        clipped = np.clip(values, self._lo[:, None], self._hi[:, None])
+        clipped = np.minimum(np.maximum(values, self._lo[:, None]), self._hi[:, None])
         cost = (np.abs(clipped - prev[:, None]) + LIMIT_PENALTY * np.abs(values - clipped)).sum(-1)
-        weight = np.clip(singular / self._threshold - 1.0, 0.0, 1.0)
-        cost = cost + TWIST_WEIGHT * np.where(self._dropped[:, None], np.abs(angles[..., 2]), 0.0)
-        pick = np.argmin(cost, axis=-1)
-        chosen = angles[np.arange(len(pick)), pick]
-        blend = self._euler & (weight < 1.0)
-        if blend.any():
+        cost += self._twist_cost * np.abs(angles[..., 2])
+        chosen = np.where((cost[:, 1] < cost[:, 0])[:, None], angles[:, 1], angles[:, 0])
+        weight = np.minimum(np.maximum(singular / self._threshold - 1.0, 0.0), 1.0)
+        blend = weight < self._euler  # Euler groups inside the blend zone
+        if np.count_nonzero(blend):
             # near the gimbal pole the first angle is undefined: hold the previous one, blend back outside,
             # and solve the other angles exactly for it
             a_prev = prev[:, 0] * self._signs[:, 0]
             a = a_prev + weight * _wrap(chosen[:, 0] - a_prev)
             chosen = np.where(blend[:, None], self._given_first(m, _wrap(a)[:, None])[:, 0], chosen)
-        values = np.clip(chosen * self._signs, self._lo, self._hi)
         out = self.previous.copy()
-        out[self._slots[self._used]] = values[self._used]
+        out[self._flat_slots] = np.minimum(np.maximum(chosen * self._signs, self._lo), self._hi)[self._used]
         self.previous = out
         return out.copy()
 
