@@ -96,12 +96,14 @@ class BusWorker:
 
     # --- worker thread -----------------------------------------------------------------------------
     def _run(self) -> None:
-        failures = 0
+        failures = {"write": 0, "read": 0, "command": 0}     # consecutive failures per kind of transaction
         since_read = 0
+        stage = "command"
         while self._running:
             self._wake.wait(self.stale_timeout)
             self._wake.clear()
             try:
+                stage = "command"
                 while self._commands:
                     kind, arg, done = self._commands[0]
                     try:
@@ -111,24 +113,28 @@ class BusWorker:
                         done.set()
                 with self._lock:
                     slot, self._slot = self._slot, None
+                failures["command"] = 0
                 if slot is not None:
+                    stage = "write"
                     self._write(*slot)
+                    failures["write"] = 0
                     since_read += 1
                     if since_read >= self.state_every:
                         since_read = 0
+                        stage = "read"
                         self._read()
+                        failures["read"] = 0
                 elif self._running and not self.resting and time.perf_counter() - self._last_fresh > self.stale_timeout:
                     if not self.stale:
                         self.stale = True
                         self.stale_events += 1
-                failures = 0
             except (PortLost, HardwareError) as err:
                 self.errors += 1
                 self.fault = self.fault or err
             except BusError as err:
                 self.errors += 1
-                failures += 1
-                if failures >= self.max_retries:
+                failures[stage] += 1
+                if failures[stage] >= self.max_retries:
                     self.fault = self.fault or err
 
     def _do(self, kind: str, arg: object) -> None:

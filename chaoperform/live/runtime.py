@@ -25,7 +25,7 @@ from typing import Protocol
 
 import numpy as np
 
-from chaoperform.buses.base import Bus, BusError
+from chaoperform.buses.base import Bus, PortLost
 from chaoperform.figure.gate import SafetyGate
 from chaoperform.figure.planner import Planner
 from chaoperform.live.busworker import BusWorker, Written
@@ -291,7 +291,7 @@ class Runtime:
         self._enter("braking", t)
 
     def _finish_stop(self, t: float, note: str = "") -> None:
-        if self.torque_off_ids and not isinstance(self.worker.fault, BusError):
+        if self.torque_off_ids and not isinstance(self.worker.fault, PortLost):
             self.worker.command("torque_off", self.torque_off_ids).wait(1.0)
         self.worker.resting = True
         self._enter("stopped", t)

@@ -1,0 +1,124 @@
+"""The perform and replay commands as a puppeteer runs them: SIGTERM stops safely, a log replays, a bus
+fault mid-show takes the stop path."""
+
+from __future__ import annotations
+
+import json
+import os
+import signal
+import subprocess
+import sys
+import time
+
+import numpy as np
+import pytest
+
+from chaoperform.buses.emulators.pty import Fault
+from tests.conftest import REPO
+from tests.test_perform_e2e import event_time, log_records, wait_for
+
+ENV = {**os.environ, "PYTHONUNBUFFERED": "1"}
+
+
+def start(*args: str) -> subprocess.Popen:
+    return subprocess.Popen([sys.executable, "-m", "chaoperform", *args], cwd=REPO, env=ENV, text=True,
+                            stdout=subprocess.PIPE, stderr=subprocess.STDOUT)
+
+
+@pytest.fixture(scope="module")
+def sigterm_show(tmp_path_factory):
+    """The demo on the simulated figure, endless, stopped by SIGTERM after a few seconds of performance."""
+    tmp = tmp_path_factory.mktemp("sigterm")
+    log = tmp / "show.jsonl"
+    proc = start("perform", "shows/demo.toml", "--duration", "endless", "--no-osc", "--log", str(log),
+                 "--preview", str(tmp / "demo.png"))
+    try:
+        wait_for(lambda: event_time(log_records(log), "run") is not None, 40, "the show to start")
+        time.sleep(3.0)
+        proc.send_signal(signal.SIGTERM)
+        out, _ = proc.communicate(timeout=40)
+    finally:
+        if proc.poll() is None:
+            proc.kill()
+            proc.communicate()
+    return {"rc": proc.returncode, "out": out, "log": log, "records": log_records(log), "tmp": tmp}
+
+
+def test_sigterm_runs_the_stop_sequence_and_exits(sigterm_show):
+    assert sigterm_show["rc"] == 0, sigterm_show["out"]
+    records = sigterm_show["records"]
+    stop = next(r for r in records if r.get("event") == "stop_requested")
+    assert stop["reason"] == "signal SIGTERM"
+    final = next(r for r in records if r.get("event") == "safe_state")
+    assert final["t"] > stop["t"]
+    summary = next(r for r in records if r["type"] == "summary")
+    assert summary["stop_latency_ticks"] <= 2.0 and summary["lateness"]["missed"] <= 5
+    last = np.array([r["angles"] for r in records if r["type"] == "setpoint"][-1])
+    from chaoperform.figure.definition import load_figure
+
+    assert np.abs(last - load_figure("marionette").safe_pose).max() < 1e-3
+    assert "summary" in sigterm_show["out"]
+    preview = sigterm_show["tmp"] / "demo.png"
+    assert preview.exists() or "preview skipped" in sigterm_show["out"]
+
+
+def test_replay_plays_the_log_through_the_gate(sigterm_show):
+    replay_log = sigterm_show["tmp"] / "replay.jsonl"
+    proc = subprocess.run([sys.executable, "-m", "chaoperform", "replay", str(sigterm_show["log"]), "--log",
+                           str(replay_log), "--no-preview"], cwd=REPO, env=ENV, capture_output=True, text=True,
+                          timeout=90)
+    assert proc.returncode == 0, proc.stdout + proc.stderr
+    original = [r for r in sigterm_show["records"] if r["type"] == "setpoint" and r["phase"] == "run"]
+    replayed = [r for r in log_records(replay_log) if r["type"] == "setpoint" and r["phase"] == "run"]
+    assert abs(len(replayed) - len(original)) <= 10
+    a, b = np.array([r["angles"] for r in original]), np.array([r["angles"] for r in replayed])
+    n = min(len(a), len(b)) - 5
+    assert np.abs(a[5:n] - b[5:n]).max() < 0.1
+    stop = next(r for r in log_records(replay_log) if r.get("event") == "stop_requested")
+    assert stop["reason"] == "end of replay"
+
+
+def test_replay_rejects_a_non_log(tmp_path):
+    bad = tmp_path / "bad.jsonl"
+    bad.write_text('{"type": "setpoint"}\n')
+    proc = subprocess.run([sys.executable, "-m", "chaoperform", "replay", str(bad)], cwd=REPO, env=ENV,
+                          capture_output=True, text=True, timeout=60)
+    assert proc.returncode == 2 and "not a show log" in proc.stderr and "Traceback" not in proc.stderr
+
+
+def test_bus_fault_mid_show_takes_the_stop_path(tmp_path):
+    from chaoperform.buses.emulators.dynamixel import dynamixel_bus
+    from chaoperform.figure.definition import load_figure
+
+    figure = load_figure("marionette")
+    record = tmp_path / "emulator.jsonl"
+    emulator = dynamixel_bus([(s.id, s.model) for s in figure.servos], record=str(record))
+    for s, ticks in zip(figure.servos, figure.to_ticks(figure.safe_pose)):
+        emulator.move(s.id, int(ticks))
+        emulator.servos[s.id].set(emulator.servos[s.id].ROLES["goal"], int(ticks))
+    log = tmp_path / "show.jsonl"
+    with emulator:
+        proc = start("perform", "shows/demo.toml", "--backend", "dynamixel", "--port", emulator.port, "--no-osc",
+                     "--duration", "30", "--no-preview", "--log", str(log))
+        try:
+            wait_for(lambda: event_time(log_records(log), "run") is not None, 40, "the show to start")
+            time.sleep(1.0)
+            emulator.inject(Fault("drop", 7))          # servo 7 stops answering: its state reads time out
+            out, _ = proc.communicate(timeout=40)
+        finally:
+            if proc.poll() is None:
+                proc.kill()
+                proc.communicate()
+    assert proc.returncode == 1, out
+    records = log_records(log)
+    fault = next(r for r in records if r.get("event") == "bus_fault")
+    stop = next(r for r in records if r.get("event") == "stop_requested")
+    assert stop["reason"].startswith("fault") and stop["t"] >= fault["t"]
+    assert any(r.get("event") == "safe_state" for r in records)
+    # the emulator saw the figure brought to its safe pose after the fault (sync writes need no reply)
+    events = [json.loads(line) for line in record.read_text().splitlines()]
+    goals = [r for r in events if r.get("instruction") == "SYNC_WRITE"]
+    last = {w["id"]: w["value"] for w in goals[-1]["writes"]}
+    safe = figure.to_ticks(figure.safe_pose)
+    assert max(abs(last[int(s.id)] - int(t)) for s, t in zip(figure.servos, safe)) <= 2
+    assert "FAULT" in out or "fault" in out
