@@ -60,3 +60,21 @@ def test_check_bad_input_is_one_line(tmp_path, capsys):
     assert main(["check", "marionette", str(bad)]) == 2
     err = capsys.readouterr().err.strip().splitlines()
     assert len(err) == 3 and all(line.startswith("chaoperform: error:") for line in err)
+
+
+def test_check_smoothed_record_plays_stored_postures_and_skips_discarded(tmp_path, capsys, monkeypatch):
+    monkeypatch.setenv("CHAOPERFORM_CACHE", str(tmp_path / "cache"))
+    varied, smoothed = tmp_path / "v.json", tmp_path / "s.json"
+    assert main(["vary", str(SALSA), "--out", str(varied), "--perturb", "0.1"]) == 0
+    assert main(["smooth", str(varied), "--corpus", str(DATA), "--out", str(smoothed)]) == 0
+    capsys.readouterr()
+    record = json.loads(smoothed.read_text())
+    inserted = [i for i, p in enumerate(record["postures"]) if p.get("inserted")]
+    assert inserted and all("posture" in record["postures"][i] for i in inserted)
+    rep = _json(capsys, ["check", "marionette", str(smoothed), "--json"])
+    assert rep["keyframes"] == len(record["postures"]) and rep["inserted"] == len(inserted)
+    assert rep["stages"]["gated"]["ok_frames"] == rep["stages"]["gated"]["frames"]
+    record["postures"][inserted[0]]["status"] = "discarded"
+    smoothed.write_text(json.dumps(record))
+    edited = _json(capsys, ["check", "marionette", str(smoothed), "--json"])
+    assert edited["keyframes"] == rep["keyframes"] - 1 and edited["inserted"] == rep["inserted"] - 1

@@ -1,20 +1,23 @@
 """A source piece or a variation record as a figure's joint-angle keyframes, ready for planner and gate.
 
 A source (.bvh / .poses.json) gives its keyframes (`--keyframes`: all, auto or a rate), spaced as in the
-source. A variation record gives its postures in order: source keyframes, and inserted (bridged) corpus
-postures, which are flagged; `original` holds the source keyframes in their own order for comparison.
+source. A variation record gives the postures a performance plays, in order: source keyframes and inserted
+(bridged) corpus postures, flagged (as stored by `smooth`/`edit`, else read from their corpus file and frame;
+discarded ones left out; an unbridged "hold" fallback waits one period); `original` holds the source
+keyframes in their own order for comparison.
 Skeleton postures become servo angles through the figure's Retargeter, in performance order (its
 continuity rules need the previous posture).
 """
 
 from __future__ import annotations
 
-from dataclasses import dataclass
+from dataclasses import dataclass, replace
 from pathlib import Path
 
 import numpy as np
 
 from chaoperform.chaos.record import load_record
+from chaoperform.corpus.render import playable, posture_arrays
 from chaoperform.errors import InputError
 from chaoperform.figure.retarget import Retargeter
 from chaoperform.motion.io import load_motion
@@ -65,43 +68,46 @@ def _record(path: Path, figure) -> Keyframes:
     if key_frames.max() >= len(motion):
         raise InputError(path, "source.keyframe_frames", f"frame {key_frames.max()} is beyond the "
                          f"{len(motion)} frames of {src['file']}; the record does not match its source")
+    translations = motion.local_translations()
     corpora: dict[str, Motion] = {}
-    poses = []
-    for i, entry in enumerate(record["postures"]):
+    rots, trans, inserted = [], [], []
+    for i, entry in enumerate(playable(record)):  # discarded insertions are not played
+        where = f"postures[{i}]"
         if entry["source_index"] is not None:
-            poses.append((motion, int(key_frames[entry["source_index"]])))
-            continue
-        corpus = entry["corpus"]
-        if corpus["file"] not in corpora:
-            corpora[corpus["file"]] = load_motion(_resolve(corpus["file"], path, f"postures[{i}].corpus.file"))
-        cmotion = corpora[corpus["file"]]
-        if not 0 <= corpus["frame"] < len(cmotion):
-            raise InputError(path, f"postures[{i}].corpus.frame", f"{corpus['frame']} is outside 0..{len(cmotion) - 1}")
-        if not cmotion.skeleton.same_topology(motion.skeleton):
-            raise InputError(path, f"postures[{i}].corpus.file", "corpus skeleton differs from the source's")
-        poses.append((cmotion, int(corpus["frame"])))
-    sequence = _concat(poses)
-    inserted = np.array([p["source_index"] is None for p in record["postures"]])
-    mean_gap = float(np.diff(key_frames).mean())
-    tempo = 60.0 / (mean_gap * float(src["frame_time"]))
+            f = key_frames[entry["source_index"]]
+            r, t = motion.rotations[f], translations[f]
+        elif "posture" in entry:  # placed by `smooth` / `edit`: played as stored
+            r, t = posture_arrays(entry, motion, where)
+        else:
+            r, t = _corpus_posture(entry["corpus"], motion, corpora, path, where)
+        if entry.get("abrupt", {}).get("fallback") == "hold" and rots:  # an unbridged jump waits a period
+            rots.append(rots[-1])
+            trans.append(trans[-1])
+            inserted.append(inserted[-1])
+        rots.append(r)
+        trans.append(t)
+        inserted.append(entry["source_index"] is None)
+    trans = np.asarray(trans)
+    root = motion.skeleton.roots[0]
+    sequence = replace(motion, rotations=hemisphere_align(np.asarray(rots)), root_positions=trans[:, root].copy(),
+                       positions=trans if motion.positions is not None else None)
+    tempo = 60.0 / (float(np.diff(key_frames).mean()) * float(src["frame_time"]))
     angles = _retarget(figure, sequence, path)
     original = _retarget(figure, motion.select(key_frames), path)
-    return Keyframes(str(path), angles, np.ones(len(angles)), tempo, inserted, original)
+    return Keyframes(str(path), angles, np.ones(len(angles)), tempo, np.asarray(inserted), original)
 
 
-def _concat(poses: list[tuple[Motion, int]]) -> Motion:
-    """One Motion of single postures drawn from several motions sharing a skeleton."""
-    first = poses[0][0]
-    base = first.select([poses[0][1]])
-    return Motion(
-        skeleton=first.skeleton,
-        root_positions=np.stack([m.root_positions[f] for m, f in poses]),
-        rotations=hemisphere_align(np.stack([m.rotations[f] for m, f in poses])),
-        frame_time=first.frame_time,
-        source=base.source,
-        positions=None if first.positions is None else np.stack(
-            [m.positions[f] if m.positions is not None else first.positions[0] for m, f in poses]),
-    )
+def _corpus_posture(corpus: dict, motion: Motion, cache: dict[str, Motion], path: Path,
+                    where: str) -> tuple[np.ndarray, np.ndarray]:
+    """Rotations and translations of an inserted posture given only by its corpus file and frame."""
+    if corpus["file"] not in cache:
+        cache[corpus["file"]] = load_motion(_resolve(corpus["file"], path, f"{where}.corpus.file"))
+    cmotion = cache[corpus["file"]]
+    if not cmotion.skeleton.same_topology(motion.skeleton):
+        raise InputError(path, f"{where}.corpus.file", "corpus skeleton differs from the source's")
+    if not 0 <= corpus["frame"] < len(cmotion):
+        raise InputError(path, f"{where}.corpus.frame", f"{corpus['frame']} is outside 0..{len(cmotion) - 1}")
+    return cmotion.rotations[corpus["frame"]], cmotion.local_translations()[corpus["frame"]]
 
 
 def _resolve(file: str, record_path: Path, field: str) -> Path:
