@@ -1,11 +1,13 @@
 """Variation engine benchmark: tiling + variation (KD-tree vs O(N²)), growth, stream, ensemble, whole `vary`.
 
-Run: python -m bench.chaos   (about two minutes on a 2-core VM)
+Run: python -m bench.chaos   (about a minute and a half on a 2-core VM; best of 2-3 repeats)
 """
 
 from __future__ import annotations
 
+import json
 import math
+import resource
 import subprocess
 import sys
 import tempfile
@@ -28,13 +30,24 @@ SKIP = 10
 EPS = 1e-3
 
 
+clock = time.process_time  # CPU seconds: steady on a shared VM; on an idle one wall time is the same
+
+
 def best_of(repeats: int, work: Callable[[], object]) -> float:
     times = []
     for _ in range(repeats):
-        t = time.perf_counter()
+        t = clock()
         work()
-        times.append(time.perf_counter() - t)
+        times.append(clock() - t)
     return min(times)
+
+
+def child_cpu(command: list[str]) -> float:
+    """CPU seconds (user + system) of one run of ``command`` as a fresh process."""
+    before = resource.getrusage(resource.RUSAGE_CHILDREN)
+    subprocess.run(command, check=True, capture_output=True)
+    after = resource.getrusage(resource.RUSAGE_CHILDREN)
+    return (after.ru_utime - before.ru_utime) + (after.ru_stime - before.ru_stime)
 
 
 def brute_cells(generators: np.ndarray, points: np.ndarray, chunk: int = 512) -> np.ndarray:
@@ -50,30 +63,32 @@ def brute_cells(generators: np.ndarray, points: np.ndarray, chunk: int = 512) ->
 def tiling_and_variation(n: int, brute: bool) -> tuple[float, float]:
     """(total seconds, of which cell lookup) for partition + an N-posture variation."""
     sampling = Sampling(get_system("lorenz"), skip=SKIP)
-    t0 = time.perf_counter()
+    t0 = clock()
     partition = AttractorPartition(n, sampling)
     points, _ = sampling.points(sampling.start(displaced(partition.x0, EPS)), n)
-    t1 = time.perf_counter()
+    t1 = clock()
     cells = brute_cells(partition.generators, points) if brute else partition.cells(points)
-    t2 = time.perf_counter()
+    t2 = clock()
     assert cells.shape == (n,)
     return t2 - t0, t2 - t1
 
 
 def stream_us(n: int = 20_000, skip: int = SKIP) -> float:
     partition = AttractorPartition(1000, Sampling(get_system("lorenz"), skip=skip))
-    stream = VariationStream(partition, EPS)
-    t = time.perf_counter()
-    for _ in range(n):
-        next(stream)
-    return (time.perf_counter() - t) / n * 1e6
+
+    def pull() -> None:
+        stream = VariationStream(partition, EPS)
+        for _ in range(n):
+            next(stream)
+
+    return best_of(3, pull) / n * 1e6
 
 
 def ensemble_s(members: int = 100, n: int = 9000, skip: int = SKIP) -> float:
     partition = AttractorPartition(n, Sampling(get_system("lorenz"), skip=skip))
     stream = VariationStream(partition)
     perturbations = list(np.geomspace(1e-10, 1e-1, members))
-    return best_of(1, lambda: stream.ensemble(perturbations, n))
+    return best_of(2, lambda: stream.ensemble(perturbations, n))
 
 
 PLAIN = '''
@@ -128,22 +143,20 @@ def whole_process() -> tuple[float, float]:
                 str(EPS), "--skip", str(SKIP), "--out", str(folder / "a.json"), "--bvh", str(folder / "a.bvh")]
         plain = [sys.executable, str(folder / "plain.py"), str(source), str(folder / "b.json"),
                  str(folder / "b.bvh"), str(SKIP)]
-        times = [best_of(2, lambda cmd=cmd: subprocess.run(cmd, check=True, capture_output=True))
-                 for cmd in (ours, plain)]
-        a = [p["source_index"] for p in __import__("json").loads((folder / "a.json").read_text())["postures"]]
-        b = [p["source_index"] for p in __import__("json").loads((folder / "b.json").read_text())["postures"]]
+        times = [min(child_cpu(cmd) for _ in range(2)) for cmd in (ours, plain)]
+        a, b = ([p["source_index"] for p in json.loads((folder / f).read_text())["postures"]] for f in ("a.json", "b.json"))
         assert a == b, "vary and the plain script disagree"
         return times[0], times[1]
 
 
 def main() -> None:
-    print(f"Lorenz, h = 0.01, transient 1000 steps, skip {SKIP}, variation from x0 + ({EPS}, 0, 0)\n")
+    print(f"Lorenz, h = 0.01, transient 1000 steps, skip {SKIP}, variation from x0 + ({EPS}, 0, 0); CPU seconds\n")
     print("tiling + variation of N postures (s)          this machine            paper, HP 9000/735")
     print(f"{'N':>6} {'KD-tree':>10} {'(lookup)':>10} {'O(N²)':>10} {'(lookup)':>10} {'KD':>10} {'no KD':>10}")
     growth = {}
     for n in (1000, 2000, 4000, 9000, 18000):
-        kd = min((tiling_and_variation(n, False) for _ in range(2)), key=lambda t: t[0])
-        brute = tiling_and_variation(n, True)
+        kd = min((tiling_and_variation(n, False) for _ in range(3)), key=lambda t: t[0])
+        brute = min((tiling_and_variation(n, True) for _ in range(2)), key=lambda t: t[0])
         paper = PAPER.get(n, ("", ""))
         growth[n] = (kd, brute)
         print(f"{n:>6} {kd[0]:>10.3f} {kd[1]:>10.4f} {brute[0]:>10.3f} {brute[1]:>10.4f} "
