@@ -56,7 +56,7 @@
           <geom name="l_shin" type="capsule" fromto="0 0 -0.022 0 0 -0.088" size="0.021"/>
           <site name="l_knee" pos="0.02 0 0"/>
           <body name="l_ank_pitch_link" pos="0 0 -0.11">
-            <joint name="l_ank_pitch" axis="0 -1 0" range="-0.9 0.6"/>
+            <joint name="l_ank_pitch" axis="0 -1 0" range="-0.9 0.75"/>
             <geom name="l_ankle_servo" class="servo" pos="-0.012 0 0" size="0.012 0.014 0.012"/>
             <body name="l_ank_roll_link" pos="-0.0241 -0.019 0">
               <joint name="l_ank_roll" axis="1 0 0" range="-0.5 0.5"/>
@@ -81,7 +81,7 @@
           <geom name="r_shin" type="capsule" fromto="0 0 -0.022 0 0 -0.088" size="0.021"/>
           <site name="r_knee" pos="0.02 0 0"/>
           <body name="r_ank_pitch_link" pos="0 0 -0.11">
-            <joint name="r_ank_pitch" axis="0 1 0" range="-0.6 0.9"/>
+            <joint name="r_ank_pitch" axis="0 1 0" range="-0.75 0.9"/>
             <geom name="r_ankle_servo" class="servo" pos="-0.012 0 0" size="0.012 0.014 0.012"/>
             <body name="r_ank_roll_link" pos="-0.0241 0.019 0">
               <joint name="r_ank_roll" axis="1 0 0" range="-0.5 0.5"/>
