@@ -2,10 +2,13 @@
 
 from __future__ import annotations
 
+from dataclasses import replace
+
 import mujoco
 import numpy as np
 import pytest
 
+from chaoperform.errors import InputError
 from chaoperform.figure.control import GatedPlanner, perform
 from chaoperform.figure.definition import load_figure
 from chaoperform.figure.gate import SafeSetpoint, SafetyGate
@@ -158,3 +161,12 @@ def test_gated_planner_tick_uses_the_actual_time(figure):
     a, _ = control.tick(0.5)
     b, _ = control.tick(0.5)
     assert np.array_equal(a.angles, b.angles) and a.time == 0.5
+
+
+def test_an_unsafe_safe_pose_is_a_load_time_input_error(figure):
+    crossed = replace(figure, safe_pose=pose(figure, **LEGS_CROSSED))
+    with pytest.raises(InputError, match="safe_pose.*l_shin-r_shin"):
+        SafetyGate(crossed)
+    shared = figure.load_model()
+    SafetyGate(figure, model=shared)
+    assert not shared.geom_gap.any()  # the caller's model keeps its own collision settings

@@ -12,6 +12,7 @@ bus-facing code accepts nothing else.
 
 from __future__ import annotations
 
+import copy
 import logging
 from collections import Counter, deque
 from dataclasses import dataclass, field
@@ -19,6 +20,7 @@ from dataclasses import dataclass, field
 import mujoco
 import numpy as np
 
+from chaoperform.errors import InputError
 from chaoperform.figure.planner import LATE_TICK_PERIODS
 
 log = logging.getLogger(__name__)
@@ -106,8 +108,9 @@ class SafetyGate:
 
     def __init__(self, figure, model: mujoco.MjModel | None = None, rate_hz: float = 100.0,
                  log_size: int = 10_000) -> None:
+        """`model`: the figure's MJCF model (default: loaded); the gate works on its own copy of it."""
         self.figure = figure
-        self.model = figure.load_model() if model is None else model
+        self.model = figure.load_model() if model is None else copy.copy(model)
         self.data = mujoco.MjData(self.model)
         self.qadr = np.asarray(figure.qpos_addresses(self.model), dtype=int)
         self.names = tuple(s.name for s in figure.servos)
@@ -120,16 +123,16 @@ class SafetyGate:
         self.upper = np.minimum(upper, jrange[:, 1]) - margin
         if np.any(self.lower > self.upper):
             bad = [n for n, lo, hi in zip(self.names, self.lower, self.upper) if lo > hi]
-            raise ValueError(f"joint range narrower than twice the joint margin for {', '.join(bad)}")
+            raise InputError(figure.path, "safety.joint_margin",
+                             f"{margin} rad leaves no range for {', '.join(bad)}; make it smaller")
         self.period = 1.0 / float(rate_hz)
         self.max_speed = np.asarray(figure.max_speed, dtype=float)
         self.interventions: deque[Intervention] = deque(maxlen=log_size)
         self.counts: Counter[str] = Counter()
-        self.checked = 0
         safe = np.clip(np.asarray(figure.safe_pose, dtype=float), self.lower, self.upper)
         result = self.check(safe)
         if not result.ok:
-            raise ValueError(f"figure {figure.name!r}: safe pose is not safe: {_describe(result)}")
+            raise InputError(figure.path, "safe_pose", f"not safe in the MuJoCo check: {_describe(result)}")
         self._last = _mint(safe, None, figure.name)
         self._t_last: float | None = None
 
@@ -150,7 +153,6 @@ class SafetyGate:
         d.qpos[self.qadr] = angles
         mujoco.mj_kinematics(m, d)
         mujoco.mj_collision(m, d)
-        self.checked += 1
         return d.ncon > 0 and bool((d.contact.dist[: d.ncon] < self.clearance).any())
 
     def contacts(self) -> tuple[Contact, ...]:
