@@ -52,6 +52,9 @@ def log_growth(sampling: Sampling, x: list[float], direction: np.ndarray, steps:
         k = min(renormalise_every, steps)
         x, y = sampling.advance(x, k), sampling.advance(y, k)
         gap = math.dist(x, y)
+        if not 0.0 < gap < math.inf:
+            raise InputError("--system", None, f"{sampling.system.name}: a displacement of {d0:g} vanished or "
+                             "diverged; the Lyapunov exponent cannot be estimated with these parameters")
         total += math.log(gap / d0)
         y = [a + (b - a) * d0 / gap for a, b in zip(x, y)]
         steps -= k
