@@ -60,6 +60,10 @@ class ControlTable:
     models: dict[str, ModelSpec]
     source: str = ""
     extra: dict[str, Any] = field(default_factory=dict)
+    by_address: tuple[Register, ...] = field(init=False, repr=False, compare=False)
+
+    def __post_init__(self) -> None:
+        object.__setattr__(self, "by_address", tuple(sorted(self.registers.values(), key=lambda r: r.address)))
 
     @property
     def size(self) -> int:
@@ -77,8 +81,7 @@ class ControlTable:
     def covering(self, address: int, length: int) -> list[Register]:
         """Registers lying wholly inside [address, address+length), in address order."""
         end = address + length
-        return sorted((r for r in self.registers.values() if address <= r.address and r.address + r.size <= end),
-                      key=lambda r: r.address)
+        return [r for r in self.by_address if address <= r.address and r.address + r.size <= end]
 
     def span(self, *names: str) -> tuple[int, int]:
         """(address, length) of the smallest contiguous block holding all the named registers."""

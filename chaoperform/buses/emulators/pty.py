@@ -135,6 +135,9 @@ class EmulatedServo:
         self.table = table
         self.model = model
         self.memory = bytearray(table.size)
+        self._register_at: list[Register | None] = [None] * table.size
+        for reg in table.registers.values():
+            self._register_at[reg.address: reg.address + reg.size] = [reg] * reg.size
         self.online = True
         self.external_load = 0.0
         self.errors: set[str] = set()
@@ -187,7 +190,7 @@ class EmulatedServo:
     def writable(self, address: int, length: int) -> bool:
         """Every byte inside a writable register; EEPROM only with torque off."""
         for a in range(address, address + length):
-            reg = next((r for r in self.table.registers.values() if r.address <= a < r.address + r.size), None)
+            reg = self._register_at[a]
             if reg is None or not reg.writable:
                 return False
             if reg.address < self.table.eeprom_end and self.eeprom_locked():
