@@ -58,19 +58,21 @@ def wire_ms(n_bytes: float) -> float:
     return n_bytes * 10 / BAUD * 1000
 
 
-def show_loop(bus: Bus, ids: list[int], read_every: int) -> tuple[np.ndarray, float, float]:
-    """(bus time per tick in s, elapsed s, owner-thread CPU s) for SECONDS of 100 Hz ticks."""
-    ticks = []
+def show_loop(bus: Bus, ids: list[int], read_every: int) -> tuple[np.ndarray, np.ndarray, float, float]:
+    """(sync write times, state read times in s, elapsed s, owner-thread CPU s) for SECONDS of ticks."""
+    writes, reads = [], []
     busy0, start = bus._owner.busy_s, time.monotonic()
     for tick in range(int(SECONDS * RATE_HZ)):
         goals = {i: 2048 + int(400 * math.sin(2 * math.pi * tick / RATE_HZ + i)) for i in ids}
         t0 = time.perf_counter()
         bus.write_goals(goals)
+        t1 = time.perf_counter()
+        writes.append(t1 - t0)
         if tick % read_every == 0:
             bus.read_state(ids)
-        ticks.append(time.perf_counter() - t0)
+            reads.append(time.perf_counter() - t1)
         time.sleep(max(0.0, start + (tick + 1) / RATE_HZ - time.monotonic()))
-    return np.array(ticks), time.monotonic() - start, bus._owner.busy_s - busy0
+    return np.array(writes), np.array(reads), time.monotonic() - start, bus._owner.busy_s - busy0
 
 
 def measure(setup: Setup, ids: list[int]) -> list[str]:
@@ -83,21 +85,24 @@ def measure(setup: Setup, ids: list[int]) -> list[str]:
             if hasattr(bus, "configure"):
                 bus.configure(ids)            # Return Delay Time 0, as for a show
             bus.set_torque(ids, True)
-            ticks, elapsed, busy = show_loop(bus, ids, setup.read_every)
+            writes, reads, elapsed, busy = show_loop(bus, ids, setup.read_every)
     finally:
         emulator.terminate()
         emulator.wait(10)
     wire = wire_ms(setup.write_bytes + setup.read_bytes / setup.read_every)
-    mean = ticks.mean() * 1000
-    return [setup.label, f"{wire:.2f}", f"{mean:.2f}", f"{np.percentile(ticks, 50) * 1000:.2f}",
-            f"{np.percentile(ticks, 99) * 1000:.2f}", f"{mean / wire:.2f}x", f"{100 * busy / elapsed:.1f} %"]
+    mean = (writes.sum() + reads.sum()) / len(writes) * 1000
+    ms = lambda values, q: f"{np.percentile(values, q) * 1000:.2f}"  # noqa: E731
+    return [setup.label, f"{wire:.2f}", f"{mean:.2f}", f"{mean / wire:.2f}x",
+            f"{ms(writes, 50)} ({wire_ms(setup.write_bytes):.2f})", f"{ms(reads, 50)} ({wire_ms(setup.read_bytes):.2f})",
+            f"{ms(writes, 99)} / {ms(reads, 99)}", f"{100 * busy / elapsed:.1f} %"]
 
 
 def main() -> None:
     ids = list(range(1, SERVOS + 1))
     table = Table(title=f"{SERVOS} servos, {RATE_HZ:g} Hz for {SECONDS:g} s on an emulated pty bus "
                         f"(wire time at {BAUD // 1000} kbps, 10 bits/byte)")
-    for column in ("setup", "wire ms/tick", "mean ms/tick", "p50", "p99", "mean/wire", "bus thread CPU"):
+    for column in ("setup", "wire ms/tick", "mean ms/tick", "mean/wire", "write p50 (wire)", "read p50 (wire)",
+                   "p99 write / read", "bus thread CPU"):
         table.add_column(column, justify="right")
     for setup in setups(SERVOS):
         table.add_row(*measure(setup, ids))

@@ -482,9 +482,11 @@ class EmulatedBus:
 
     def _flush_due(self) -> None:
         now = time.monotonic()
+        due = []
         while self._pending and self._pending[0][0] <= now:
-            data = heapq.heappop(self._pending)[2]
+            due.append(heapq.heappop(self._pending)[2])
+        if due:
             try:
-                os.write(self._master, data)
+                os.write(self._master, b"".join(due))   # one write: the host wakes once per burst
             except OSError:
                 return
