@@ -6,15 +6,17 @@ from __future__ import annotations
 import json
 from dataclasses import dataclass
 
+import networkx as nx
 import numpy as np
 
 from chaoperform.corpus.discretise import Discretiser
+from chaoperform.corpus.discretise.cluster import AUTO_CONNECTED
 from chaoperform.corpus.graph import PostureGraph, count_graph, successions
-from chaoperform.corpus.jointwise import DEFAULT_JOINT_THRESHOLD_DEG, JointModel, JointTables, fit_tables
+from chaoperform.corpus.jointwise import JointModel, JointTables, fit_tables
+from chaoperform.corpus.options import DEFAULT_JOINT_THRESHOLD_DEG
 from chaoperform.corpus.posture import features, joint_weights
-from chaoperform.corpus.sources import Corpus, Genre, frames_of
+from chaoperform.corpus.sources import Corpus, frames_of
 from chaoperform.errors import InputError
-from chaoperform.motion.skeleton import Skeleton
 
 MODEL_FORMAT = "chaoperform.corpus-model/1"
 
@@ -91,28 +93,46 @@ def build_model(corpus: Corpus, discretiser: Discretiser, step_s: float,
     skel = corpus.skeleton
     weights = joint_weights(skel)
     feats = np.concatenate([features(m) for m in corpus.motions])
-    symbols = discretiser.fit(feats, weights, skel)
     lengths = [len(m) for m in corpus.motions]
     starts = np.concatenate([[0], np.cumsum(lengths)]).astype(int)
     bounds = list(zip(starts[:-1].tolist(), starts[1:].tolist()))
     steps = steps_for(corpus, step_s)
-    graph = count_graph(symbols.labels, len(symbols.exemplars), bounds, steps, corpus.file_genres, corpus.genres)
+    ladder = discretiser.ladder() if hasattr(discretiser, "ladder") else [discretiser]
+    for tried in ladder:  # finest first: stop at the first whose graph is connected enough
+        symbols = tried.fit(feats, weights, skel)
+        graph = count_graph(symbols.labels, len(symbols.exemplars), bounds, steps, corpus.file_genres, corpus.genres)
+        connected = connected_fraction(graph, symbols.labels)
+        if connected >= AUTO_CONNECTED:
+            break
     file_of, frame_of = frames_of(corpus)
-    rot = np.concatenate([m.rotations for m in corpus.motions])
-    trans = np.concatenate([m.local_translations() for m in corpus.motions])
     ex = symbols.exemplars
+    rot = np.zeros((len(ex),) + feats.shape[1:])
+    trans = np.zeros((len(ex), len(skel), 3))
+    for f in np.unique(file_of[ex]):  # exemplar postures, one file at a time
+        mine = np.flatnonzero(file_of[ex] == f)
+        rot[mine] = corpus.motions[f].rotations[frame_of[ex][mine]]
+        trans[mine] = corpus.motions[f].local_translations()[frame_of[ex][mine]]
     meta = {
         "format": MODEL_FORMAT, "files": corpus.files, "step_s": step_s, "steps": steps,
         "genres": [{"name": g.name, "weight": g.weight, "files": len(g.files)} for g in corpus.genres],
-        "discretisation": discretiser.params() | {"states": len(ex)}, "joint_threshold_deg": joint_threshold_deg,
+        "discretisation": tried.params() | {"states": len(ex), "connected": round(connected, 4),
+                                            "auto": len(ladder) > 1}, "joint_threshold_deg": joint_threshold_deg,
         "skeleton": list(skel.names), "frames": int(len(feats)), "state_names": symbols.names,
         "corpus_nll": corpus_nll(graph, symbols.labels, bounds, steps),
     }
     meta["discretisation"].pop("content", None)
     tables = fit_tables(feats, weights, skel, bounds, steps, joint_threshold_deg)
     edges = {"u": graph.u, "v": graph.v, "counts": graph.counts, "holds": graph.holds}
-    return CorpusModel(meta, weights, symbols.centers, file_of[ex], frame_of[ex], feats[ex], rot[ex], trans[ex],
+    return CorpusModel(meta, weights, symbols.centers, file_of[ex], frame_of[ex], feats[ex], rot, trans,
                        edges, tables)
+
+
+def connected_fraction(graph: PostureGraph, labels: np.ndarray) -> float:
+    """Fraction of corpus frames whose state lies in the largest strongly connected component."""
+    if graph.graph.number_of_edges() == 0:
+        return 0.0
+    largest = max(nx.strongly_connected_components(graph.graph), key=len)
+    return float(np.isin(labels, np.fromiter(largest, dtype=np.int64)).mean())
 
 
 def corpus_nll(graph: PostureGraph, labels: np.ndarray, bounds: list, steps: list[int]) -> float | None:
@@ -123,6 +143,3 @@ def corpus_nll(graph: PostureGraph, labels: np.ndarray, bounds: list, steps: lis
         return None
     return float(np.mean(graph.nll_many(src[moves], dst[moves])))
 
-
-def genres_meta(genres: list[Genre]) -> list[dict]:
-    return [{"name": g.name, "weight": g.weight, "files": g.files} for g in genres]

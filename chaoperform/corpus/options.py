@@ -5,18 +5,21 @@ from __future__ import annotations
 import argparse
 import sys
 from pathlib import Path
+from typing import TYPE_CHECKING
 
-import numpy as np
+if TYPE_CHECKING:
+    from chaoperform.corpus.discretise import Discretiser
+    from chaoperform.corpus.model import CorpusModel
+    from chaoperform.corpus.smoother import Smoother
+    from chaoperform.corpus.sources import Genre
+    from chaoperform.motion.motion import Motion
 
-from chaoperform.corpus import cache
-from chaoperform.corpus.discretise import KINDS, Cluster, Discretiser, Exact, Library
-from chaoperform.corpus.discretise.cluster import DEFAULT_THRESHOLD_DEG
-from chaoperform.corpus.jointwise import DEFAULT_JOINT_THRESHOLD_DEG
-from chaoperform.corpus.model import MODEL_FORMAT, CorpusModel, build_model
-from chaoperform.corpus.smoother import FALLBACKS, METHODS, WEIGHTS, Options, Smoother
-from chaoperform.corpus.smoothing import smooth_record
-from chaoperform.corpus.sources import Genre, content_hash, load_corpus, parse_genres, read_joint_map
-from chaoperform.motion.motion import Motion
+# The choices and defaults live here so that building the CLI parser imports nothing heavy.
+METHODS = ("path", "jointwise")
+WEIGHTS = ("none", "nll")
+FALLBACKS = ("hold", "slerp")
+KINDS = ("cluster", "exact", "library")
+DEFAULT_JOINT_THRESHOLD_DEG = 15.0
 
 
 def add_arguments(parser: argparse.ArgumentParser, required: bool = False) -> None:
@@ -35,8 +38,9 @@ def add_arguments(parser: argparse.ArgumentParser, required: bool = False) -> No
     g.add_argument("--fallback", choices=FALLBACKS, default="hold", help="when no bridge exists (hold)")
     g.add_argument("--discretise", choices=KINDS, default="cluster",
                    help="postures as clusters (default), exact symbols, or a --library of named postures")
-    g.add_argument("--threshold", type=float, default=DEFAULT_THRESHOLD_DEG, metavar="DEG",
-                   help=f"cluster radius, weighted RMS joint angle ({DEFAULT_THRESHOLD_DEG:g})")
+    g.add_argument("--threshold", type=_threshold, default=None, metavar="DEG|auto",
+                   help="cluster radius, a weighted RMS joint angle; auto (default): the finest of 10..33 deg "
+                        "whose posture graph keeps 90%% of the corpus in one connected component")
     g.add_argument("--states", type=int, metavar="K", help="cluster into K states (k-center) instead of a radius")
     g.add_argument("--library", metavar="FILE.poses.json", help="named reference postures for --discretise library")
     g.add_argument("--joint-threshold", type=float, default=DEFAULT_JOINT_THRESHOLD_DEG, metavar="DEG",
@@ -47,13 +51,23 @@ def add_arguments(parser: argparse.ArgumentParser, required: bool = False) -> No
     g.add_argument("--no-cache", action="store_true", help="rebuild the corpus graph instead of using the cache")
 
 
-def discretiser_from_args(args: argparse.Namespace) -> Discretiser:
+def _threshold(text: str) -> float | None:
+    if text.strip().lower() == "auto":
+        return None
+    try:
+        return float(text)
+    except ValueError:
+        raise argparse.ArgumentTypeError(f"{text!r}: give an angle in degrees or auto") from None
+
+
+def discretiser_from_args(args: argparse.Namespace):
+    from chaoperform.corpus.discretise import Cluster, Exact, Library
+    from chaoperform.errors import InputError
+
     if args.discretise == "exact":
         return Exact()
     if args.discretise == "library":
         if not args.library:
-            from chaoperform.errors import InputError
-
             raise InputError("--library", None, "--discretise library needs --library FILE.poses.json")
         return Library(args.library)
     return Cluster(args.threshold if args.states is None else None, args.states)
@@ -61,6 +75,8 @@ def discretiser_from_args(args: argparse.Namespace) -> Discretiser:
 
 def period_of(record: dict) -> float:
     """The keyframe period in seconds: the source's median keyframe spacing."""
+    import numpy as np
+
     frames = np.asarray(record["source"]["keyframe_frames"])
     return float(np.median(np.diff(frames))) * float(record["source"]["frame_time"])
 
@@ -69,6 +85,10 @@ def open_model(genres: list[Genre], source: Motion, discretiser: Discretiser, st
                joint_threshold_deg: float = DEFAULT_JOINT_THRESHOLD_DEG, joint_map_file: str | None = None,
                use_cache: bool = True) -> tuple[CorpusModel, bool]:
     """The corpus model for ``source``'s skeleton at keyframe period ``step_s``: cached or built."""
+    from chaoperform.corpus import cache
+    from chaoperform.corpus.model import MODEL_FORMAT, build_model
+    from chaoperform.corpus.sources import content_hash, load_corpus, read_joint_map
+
     joint_map = read_joint_map(joint_map_file)
     files = [f for g in genres for f in g.files]
     skel = source.skeleton
@@ -88,6 +108,9 @@ def open_model(genres: list[Genre], source: Motion, discretiser: Discretiser, st
 
 def smoother_from_args(args: argparse.Namespace, source: Motion, record: dict) -> tuple[Smoother, dict]:
     """The Smoother the options describe for ``record``'s source, and the settings written to the record."""
+    from chaoperform.corpus.smoother import Options, Smoother
+    from chaoperform.corpus.sources import parse_genres
+
     genres = parse_genres(args.corpus, args.mix)
     options = Options(args.method, args.weights, args.temperature, args.k_paths, args.max_bridge,
                       getattr(args, "seed", 0) or 0, args.fallback, args.match_limit)
@@ -112,6 +135,8 @@ def smooth_from_args(record: dict, source: Motion, args: argparse.Namespace) -> 
     """``record`` smoothed through the corpus the options name (unchanged when no --corpus is given)."""
     if not getattr(args, "corpus", None):
         return record
+    from chaoperform.corpus.smoothing import smooth_record
+
     smoother, settings = smoother_from_args(args, source, record)
     smoothed = smooth_record(record, smoother, source.skeleton, source.positions is not None, settings)
     m = smoothed["smoothing"]["metrics"]

@@ -16,7 +16,7 @@ only dot products: D^2 = 8 sum_j w_j (1 - |<a_j, b_j>|), vectorised over thousan
 Weights: w_j is proportional to the total bone length hanging below joint j (its subtree: the
 offsets of all descendants and end sites). Turning joint j by theta moves every point below it by
 about distance * theta, so the pelvis and the hips count most, a wrist less, a finger or an eye
-hardly at all. A leaf joint without an End Site (Bandai's hands, head, toes) counts half its own
+hardly at all. A leaf joint without an End Site, or with an empty one (Bandai's hands, head, toes), counts half its own
 bone, the usual size of the segment it turns.
 """
 
@@ -52,9 +52,10 @@ def ancestors(skeleton: Skeleton, joint: int) -> list[int]:
 def joint_weights(skeleton: Skeleton) -> np.ndarray:
     """Per-joint weights (sum 1): bone length of each joint's subtree; joints above the pelvis weigh 0."""
     n = len(skeleton)
-    leaf = [not skeleton.children(j) for j in range(n)]
-    below = np.array([np.linalg.norm(skeleton.end_sites[j]) if j in skeleton.end_sites
-                      else 0.5 * np.linalg.norm(skeleton.offsets[j]) * leaf[j] for j in range(n)])
+    below = np.array([np.linalg.norm(skeleton.end_sites.get(j, np.zeros(3))) for j in range(n)])
+    for j in range(n):
+        if below[j] == 0.0 and not skeleton.children(j):
+            below[j] = 0.5 * np.linalg.norm(skeleton.offsets[j])
     for j in range(n - 1, -1, -1):  # parents come before children: accumulate bottom-up
         p = skeleton.parents[j]
         if p >= 0:

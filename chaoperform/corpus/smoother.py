@@ -26,14 +26,12 @@ import numpy as np
 
 from chaoperform.corpus.legality import SpeedCheck
 from chaoperform.corpus.model import CorpusModel
+from chaoperform.corpus.options import FALLBACKS, METHODS, WEIGHTS
 from chaoperform.corpus.placement import Placement
 from chaoperform.corpus.posture import features, nearest
 from chaoperform.errors import InputError
 from chaoperform.motion.motion import Motion
 
-METHODS = ("path", "jointwise")
-WEIGHTS = ("none", "nll")
-FALLBACKS = ("hold", "slerp")
 
 
 @dataclass

@@ -7,6 +7,4 @@ from chaoperform.corpus.discretise.cluster import Cluster
 from chaoperform.corpus.discretise.exact import Exact
 from chaoperform.corpus.discretise.library import Library
 
-KINDS = ("cluster", "exact", "library")
-
-__all__ = ["KINDS", "Cluster", "Discretiser", "Exact", "Library", "Symbols"]
+__all__ = ["Cluster", "Discretiser", "Exact", "Library", "Symbols"]

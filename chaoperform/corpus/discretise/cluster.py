@@ -1,10 +1,14 @@
 """Automatic clustering of corpus frames by the weighted geodesic distance D (see corpus/posture.py).
 
-threshold mode (default): leader clustering in time order. A run of frames stays with its state while
+threshold mode: leader clustering in time order. A run of frames stays with its state while
 within ``threshold`` of the state's exemplar (checked a block of frames at a time, vectorised); the
 first frame out of reach joins the nearest existing state within the threshold or founds a new one. The cost is
 one vectorised check per run, not per frame. Finally every frame is relabelled to its *nearest*
 exemplar (as new postures are matched), which keeps each frame within the threshold of its state.
+
+auto mode (default): the finest radius of AUTO_LADDER whose posture graph keeps 90 % of the corpus
+frames in one strongly connected component (so almost any posture can reach any other, as motion
+graphs require; Kovar et al. 2002); the model builder walks the ladder (``ladder()``).
 
 k mode: k-center (farthest-point) clustering: k exemplars spread evenly over the postures actually
 danced, rare extreme postures included; each frame goes to its nearest exemplar. Cost O(k F J).
@@ -21,22 +25,35 @@ from chaoperform.corpus.posture import distance_sq, nearest
 from chaoperform.errors import InputError
 from chaoperform.motion.skeleton import Skeleton
 
-DEFAULT_THRESHOLD_DEG = 12.0
+
+
+DEFAULT_THRESHOLD_DEG: float | None = None  # auto
+AUTO_LADDER = (10.0, 12.0, 15.0, 18.0, 22.0, 27.0, 33.0)
+AUTO_CONNECTED = 0.9
 
 
 class Cluster:
     kind = "cluster"
 
-    def __init__(self, threshold_deg: float | None = DEFAULT_THRESHOLD_DEG, k: int | None = None) -> None:
+    def __init__(self, threshold_deg: float | None = None, k: int | None = None) -> None:
+        """threshold_deg None (and no k): auto; k: k-center with k states."""
         if k is not None and k < 1:
-            raise InputError("--k", None, f"must be at least 1 state, got {k}")
-        if k is None and not (threshold_deg and threshold_deg > 0 and math.isfinite(threshold_deg)):
-            raise InputError("--threshold", None, f"must be a positive angle in degrees, got {threshold_deg}")
-        self.threshold_deg = None if k is not None else float(threshold_deg)
+            raise InputError("--states", None, f"must be at least 1 state, got {k}")
+        if threshold_deg is not None and not (threshold_deg > 0 and math.isfinite(threshold_deg)):
+            raise InputError("--threshold", None, f"must be a positive angle in degrees or auto, got {threshold_deg}")
+        self.threshold_deg = None if k is not None else threshold_deg
         self.k = k
 
+    @property
+    def auto(self) -> bool:
+        return self.k is None and self.threshold_deg is None
+
+    def ladder(self) -> list["Cluster"]:
+        """The discretisations to try, finest first (just this one unless auto)."""
+        return [Cluster(t) for t in AUTO_LADDER] if self.auto else [self]
+
     def params(self) -> dict:
-        return {"kind": self.kind, "threshold_deg": self.threshold_deg, "k": self.k}
+        return {"kind": self.kind, "threshold_deg": "auto" if self.auto else self.threshold_deg, "k": self.k}
 
     def fit(self, feats: np.ndarray, weights: np.ndarray, skeleton: Skeleton) -> Symbols:
         if self.k is not None:
