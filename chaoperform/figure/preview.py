@@ -9,6 +9,7 @@ from __future__ import annotations
 
 import os
 import time
+from collections.abc import Iterator
 from pathlib import Path
 
 import mujoco
@@ -18,6 +19,7 @@ from PIL import Image, ImageDraw
 FORMATS = (".mp4", ".gif", ".png")
 TINT = np.array([1.0, 0.55, 0.15, 1.0])  # inserted postures
 SHEET_COLUMNS = 4
+SHEET_TILES = 12
 
 
 def _headless_gl() -> None:
@@ -113,7 +115,7 @@ def render_angles(
 ) -> Path:
     """Render an (N, n) angle sequence (rows at `rate_hz`, default one row per video frame) to a file.
 
-    The suffix picks the format: .mp4 (H.264), .gif, or .png (contact sheet of up to 12 frames).
+    The suffix picks the format: .mp4 (H.264), .gif, or .png (contact sheet of SHEET_TILES frames).
     `tint_mask` (N,) bool tints rows (inserted postures). `compare` (M, n) renders beside the sequence, on
     the left (labels[0]); the main sequence is on the right (labels[1]).
     """
@@ -132,25 +134,25 @@ def render_angles(
         rows = np.pad(rows, (0, n - len(rows)), mode="edge")
         crows = np.pad(crows, (0, n - len(crows)), mode="edge")
     if out.suffix.lower() == ".png":
-        pick = np.unique(np.linspace(0, len(rows) - 1, min(12, len(rows))).round().astype(int))
+        pick = np.unique(np.linspace(0, len(rows) - 1, min(SHEET_TILES, len(rows))).round().astype(int))
     else:
         pick = np.arange(len(rows))
     even = lambda v: int(v) + int(v) % 2  # noqa: E731  (H.264 4:2:0 needs even sizes)
     renderer = FigureRenderer(figure, even(width), even(height))
-    frames: list[np.ndarray] = []
+    out.parent.mkdir(parents=True, exist_ok=True)
     try:
         with _progress(progress, len(pick), f"rendering {out.name}") as advance:
-            for k in pick:
-                img = renderer.render(angles[rows[k]], bool(tint[rows[k]]))
-                if compare is not None:
-                    left = renderer.render(compare[crows[k]], bool(ctint[crows[k]]))
-                    img = np.hstack([_label(left, labels[0]), _label(img, labels[1])])
-                frames.append(img)
-                advance()
+            def frames():
+                for k in pick:
+                    img = renderer.render(angles[rows[k]], bool(tint[rows[k]]))
+                    if compare is not None:
+                        left = renderer.render(compare[crows[k]], bool(ctint[crows[k]]))
+                        img = np.hstack([_label(left, labels[0]), _label(img, labels[1])])
+                    advance()
+                    yield img
+            _write(out, frames(), fps, [rows[k] / rate for k in pick])
     finally:
         renderer.close()
-    out.parent.mkdir(parents=True, exist_ok=True)
-    _write(out, frames, fps, [rows[k] / rate for k in pick])
     return out
 
 
@@ -160,7 +162,8 @@ def _label(img: np.ndarray, text: str, at: tuple[int, int] = (4, 2)) -> np.ndarr
     return np.asarray(pil)
 
 
-def _write(out: Path, frames: list[np.ndarray], fps: float, times: list[float]) -> None:
+def _write(out: Path, frames: Iterator[np.ndarray], fps: float, times: list[float]) -> None:
+    """Write frames as they come (.mp4 streams; a .gif or contact sheet is assembled at the end)."""
     suffix = out.suffix.lower()
     if suffix == ".mp4":
         import imageio.v2 as imageio
@@ -172,10 +175,11 @@ def _write(out: Path, frames: list[np.ndarray], fps: float, times: list[float]) 
         images = [Image.fromarray(f) for f in frames]
         images[0].save(out, save_all=True, append_images=images[1:], duration=max(1, round(1000 / fps)), loop=0)
     else:
-        h, w = frames[0].shape[:2]
-        cols = min(SHEET_COLUMNS, len(frames))
-        sheet = Image.new("RGB", (cols * w, -(-len(frames) // cols) * h), "white")
-        for i, (f, t) in enumerate(zip(frames, times)):
+        tiles = list(frames)
+        h, w = tiles[0].shape[:2]
+        cols = min(SHEET_COLUMNS, len(tiles))
+        sheet = Image.new("RGB", (cols * w, -(-len(tiles) // cols) * h), "white")
+        for i, (f, t) in enumerate(zip(tiles, times)):
             sheet.paste(Image.fromarray(_label(f, f"t = {t:.2f} s", (4, h - 14))), ((i % cols) * w, (i // cols) * h))
         sheet.save(out)
 
