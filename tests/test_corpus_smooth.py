@@ -251,3 +251,22 @@ def test_joint_map_renames_a_corpus_skeleton(work, tmp_path, capsys):
     assert out["smoothing"]["joint_map"] == str(jmap)
     assert match_skeleton(load_motion(renamed), load_motion(CMU_LEAD).skeleton,
                           {"left_forearm": "lForeArm", "right_forearm": "rForeArm"}).skeleton.names[9] == "rForeArm"
+
+
+def test_vary_with_a_corpus_and_analyze_reports_smoothing(work, capsys):
+    out = vary(CMU_LEAD, work / "va.json", "--keyframes", "4", "--corpus", str(CMU_FOLLOW), str(CMU_LEAD),
+               "--bvh", str(work / "va.bvh"))
+    check_smoothed(out, [CMU_FOLLOW, CMU_LEAD])
+    assert len(read_bvh(work / "va.bvh")) > len(out["postures"])
+    capsys.readouterr()
+    assert main(["analyze", str(work / "va.json"), "--json"]) == 0
+    table = json.loads(capsys.readouterr().out)["metrics"]
+    before, after = table["corpus-legal before"], table["corpus-legal after"]
+    assert before["variation"] == out["smoothing"]["metrics"]["legal_before"]
+    assert before["random shuffle"] < before["variation"]  # chaos keeps the genre's successions, shuffling does not
+    assert all(after[k] >= before[k] for k in before)
+    assert table["-log L/move corpus"]["variation"] == out["smoothing"]["metrics"]["nll_corpus"]
+    vary(CMU_LEAD, work / "plain.json", "--keyframes", "4")
+    capsys.readouterr()
+    assert main(["analyze", str(work / "plain.json"), "--json"]) == 0
+    assert "corpus-legal before" not in json.loads(capsys.readouterr().out)["metrics"]

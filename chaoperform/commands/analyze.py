@@ -23,6 +23,7 @@ from collections.abc import Callable
 from chaoperform.chaos.baselines import block_shuffle, random_shuffle
 from chaoperform.chaos.metrics import MetricTable, compare
 from chaoperform.chaos.record import load_record, source_indices
+from chaoperform.corpus.metrics import smoothing_section
 from chaoperform.errors import InputError
 
 NAME = "analyze"
@@ -38,7 +39,7 @@ def resemblance_section(record: dict, sequences: Sequences) -> MetricTable:
 
 
 # Metric sections, in table order. Another part adds its own: SECTIONS.append(my_section).
-SECTIONS: list[Section] = [resemblance_section]
+SECTIONS: list[Section] = [resemblance_section, smoothing_section]
 
 
 def configure(parser: argparse.ArgumentParser) -> None:

@@ -30,6 +30,7 @@ from chaoperform.chaos.partition import AttractorPartition, displaced
 from chaoperform.chaos.record import build_record, save_record, source_indices
 from chaoperform.chaos.stream import VariationStream
 from chaoperform.chaos.systems import get_system, system_names
+from chaoperform.corpus import options as corpus_options
 from chaoperform.errors import InputError
 from chaoperform.motion.motion import Motion
 
@@ -66,6 +67,7 @@ def configure(parser: argparse.ArgumentParser) -> None:
     parser.add_argument("--seed", type=int, default=0, metavar="S", help="seed for baselines and later stages (0)")
     parser.add_argument("--out", required=True, metavar="OUT.json", help="variation record to write")
     parser.add_argument("--bvh", metavar="OUT.bvh", help="also write the variation as a BVH at the source frame rate")
+    corpus_options.add_arguments(parser)
 
 
 def parse_perturbation(text: str) -> float | list[float]:
@@ -158,6 +160,7 @@ def render(motion: Motion, record: dict) -> Motion:
 
 
 def run(args: argparse.Namespace) -> int:
+    from chaoperform.corpus.render import render as corpus_render
     from chaoperform.motion.bvh import write_bvh
     from chaoperform.motion.io import load_motion
 
@@ -173,9 +176,10 @@ def run(args: argparse.Namespace) -> int:
     source = {"file": args.source, "keyframes": spec, "keyframe_frames": frames.tolist(),
               "frame_time": motion.frame_time}
     record = build_record(source, {**parameters, "length": length, "seed": args.seed}, indices)
+    record = corpus_options.smooth_from_args(record, motion, args)
     save_record(record, args.out)
     if args.bvh:
-        write_bvh(render(motion, record), args.bvh)
+        write_bvh(corpus_render(motion, record) if "smoothing" in record else render(motion, record), args.bvh)
     m = resemblance(indices.tolist(), len(frames))
     head = min(length, len(frames))
     departs = np.flatnonzero(indices[:head] != np.arange(head))
