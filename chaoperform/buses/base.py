@@ -7,6 +7,8 @@
 # (open/close, _call, _retry, _sdk + _sdk_guard() hook for SCS_END, _check via `sdk` module constants, _encode,
 # scan, set_torque, write_goals, _sync_write, _sync_read collecting replies via _receive/_reply_id/_unpack).
 # DynamixelBus is on it; FeetechBus can subclass it too (same names as in feetech/driver.py).
+# 14:05: Bus.configure(ids, *, limits=None, profile=None) -> list[str] added with a no-op default (sim, record);
+# DynamixelBus and FeetechBus override it with the same signature, so a show can call it on any back end.
 """The bus protocol every back end implements (dynamixel, feetech, sim, record), and its typed errors.
 
 Positions at this layer are raw servo ticks (ints); the figure definition converts angles <-> ticks.
@@ -117,6 +119,12 @@ class Bus(ABC):
     @abstractmethod
     def set_profile(self, ids: Iterable[int], velocity: int, acceleration: int) -> None:
         """Servo-side motion profile in raw register units (0 = unlimited where the servo allows it)."""
+
+    def configure(self, ids: Iterable[int], *, limits: Mapping[int, tuple[int, int]] | None = None,
+                  profile: tuple[int, int] | None = None) -> list[str]:
+        """Prepare servos for a show (return delay, shutdown mask, position limits in ticks, profile
+        (velocity, acceleration) in raw units); returns what was changed. Back ends without settings: no-op."""
+        return []
 
     def reboot(self, servo_id: int) -> None:
         raise NotImplementedError(f"{self.kind} servos cannot be rebooted over the bus")
