@@ -8,12 +8,14 @@ import time
 
 import pytest
 import serial
+from hypothesis import given, settings
+from hypothesis import strategies as st
 from dynamixel_sdk import COMM_RX_TIMEOUT, COMM_SUCCESS, GroupSyncRead, PacketHandler, PortHandler
 
 from chaoperform.buses.dynamixel import DynamixelBus
-from chaoperform.buses.dynamixel.protocol import crc16, frame1, frame2
+from chaoperform.buses.dynamixel.protocol import crc16, frame1, frame2, stuff, unstuff
 from chaoperform.buses.base import CorruptReply
-from chaoperform.buses.emulators.dynamixel import dynamixel_bus
+from chaoperform.buses.emulators.dynamixel import DynamixelCodec, dynamixel_bus
 from chaoperform.buses.emulators.pty import Fault
 
 pytestmark = pytest.mark.skipif(sys.platform == "win32", reason="pseudo-terminals need a POSIX system")
@@ -106,3 +108,16 @@ def test_sdk_sync_read_hides_the_alert_bit_and_takes_short_replies():
                 bus.read_register(2, "Present_Position")
             emu.clear_faults()
             assert bus.read_state([1, 2])[2].hardware_error_names == ("overload",)
+
+
+@settings(deadline=None, max_examples=150)
+@given(noise=st.binary(max_size=40), params=st.binary(max_size=24), servo_id=st.integers(0, 252),
+       protocol=st.sampled_from([1.0, 2.0]))
+def test_parser_finds_the_packet_after_any_noise(noise, params, servo_id, protocol):
+    """Whatever garbage (without header bytes) precedes it, the parser recovers the instruction, unstuffed."""
+    codec = DynamixelCodec(protocol)
+    frame = frame2 if protocol == 2.0 else frame1
+    buffer = bytearray(noise.replace(b"\xff", b"\x00") + frame(servo_id, b"\x03" + params))
+    found = codec.parse(buffer)
+    assert [(i.name, i.servo_id, i.params) for i in found] == [("WRITE", servo_id, params)]
+    assert unstuff(stuff(params)) == params
