@@ -26,13 +26,14 @@ def test_check_source_json(capsys):
     before, planned, gated = stages["keyframes"], stages["planned"], stages["gated"]
     assert before["frames"] == 71
     # real salsa arms reach past the marionette's shoulder-roll range (the retargeter clamps them onto the
-    # servo limit, inside the gate's margin): the check sees that before the gate, and none of it after
-    assert before["limit_frames"] > 10
+    # servo limit, inside the gate's margin) and its right arm crosses the torso
+    assert before["limit_frames"] > 10 and before["collision_frames"] > 0
     assert {j["joint"] for j in before["joints"]} >= {"l_sho_roll", "r_sho_roll"}
-    assert planned["limit_frames"] > before["limit_frames"]  # many setpoints per offending keyframe
+    assert planned["limit_frames"] == 0  # the planner aims inside the margin ...
+    assert planned["collision_frames"] > before["collision_frames"]  # ... but passes through the torso
     assert 1000 < gated["frames"] <= planned["frames"]  # a collision hold skips to the next safe keyframe
     assert gated["limit_frames"] == gated["collision_frames"] == gated["invalid_frames"] == 0
-    assert rep["interventions"]["limit"] > 0
+    assert rep["interventions"]["collision"] > 0 and "limit" not in rep["interventions"]
     listed = rep["violating_keyframes"]
     assert len(listed) == before["frames"] - before["ok_frames"]
     assert all(v["joints"] or v["contacts"] for v in listed)

@@ -24,6 +24,7 @@ SALSA = Path(__file__).resolve().parents[1] / "data" / "cmu_salsa" / "60_02_scal
 RATE = 100.0
 TEMPO = 3000.0  # keyframes per minute: a new adversarial target every 2 ticks
 BLOCK = 20  # postures of one kind in a row, so the setpoints really get to the colliding region
+DIRECT = 0.15  # share of blocks sent to the gate without the planner
 
 # Deliberate self-collisions (servo name -> angle); noise is added around them.
 COLLIDING = (
@@ -118,20 +119,28 @@ def test_nothing_unsafe_leaves_the_gate():
     t, tick = 0.0, 0
     period = 1.0 / RATE
     blocks = np.array_split(np.arange(len(postures)), len(postures) // BLOCK)
-    for k in np.concatenate([blocks[b] for b in rng.permutation(len(blocks))]):
-        try:
-            control.planner.push(postures[k])
-        except ValueError:
-            refused += 1  # NaN / inf never enter the planner
-            safe, _ = control.gate.filter(postures[k], t)  # nor pass the gate when sent directly
-            out.append(safe.angles)
-            continue
-        while len(control.planner.queue) > 2:
-            tick += 1
-            t += period * (2.5 if tick % 97 == 0 else 1.0)  # now and then a late tick
-            safe, _ = control.tick(t)
-            out.append(safe.angles)
-    assert refused == int((~np.isfinite(postures).all(axis=1)).sum()) == 1_000
+    for b in rng.permutation(len(blocks)):
+        # most blocks go through the planner; some go straight to the gate, as a buggy planner would send them
+        direct = rng.random() < DIRECT
+        for k in blocks[b]:
+            if direct:
+                t += period
+                safe, _ = control.gate.filter(postures[k], t)
+                out.append(safe.angles)
+                continue
+            try:
+                control.planner.push(postures[k])
+            except ValueError:
+                refused += 1  # NaN / inf never enter the planner
+                safe, _ = control.gate.filter(postures[k], t)  # nor pass the gate when sent directly
+                out.append(safe.angles)
+                continue
+            while len(control.planner.queue) > 2:
+                tick += 1
+                t += period * (2.5 if tick % 97 == 0 else 1.0)  # now and then a late tick
+                safe, _ = control.tick(t)
+                out.append(safe.angles)
+    assert 0 < refused < 1_000  # the rest of the NaN postures went to the gate directly
 
     out = np.asarray(out)
     assert len(out) >= 150_000
@@ -142,4 +151,5 @@ def test_nothing_unsafe_leaves_the_gate():
     steps = np.abs(np.diff(out, axis=0))
     assert np.all(steps <= figure.max_speed * 2 * period + 1e-9)  # never a jump
     counts = control.gate.counts
-    assert counts["collision"] > 1_000 and counts["limit"] > 1_000 and counts["invalid"] == 1_000
+    assert counts["collision"] > 1_000 and counts["limit"] > 1_000 and counts["step"] > 1_000
+    assert counts["invalid"] == 1_000

@@ -54,7 +54,8 @@ def test_fast_keyframes_respect_speed_and_acceleration(figure):
     assert np.all(np.abs(a) <= figure.max_accel * (1 + 1e-6))
     assert np.abs(v).max(axis=0).min() > 0.5 * figure.max_speed.min()  # the limiter was actually needed
     np.testing.assert_allclose(q[-1], keys[-1], atol=1e-6)  # and it still settles on the last keyframe
-    assert np.all(q >= figure.lower - 1e-12) and np.all(q <= figure.upper + 1e-12)
+    margin = figure.safety.joint_margin
+    assert np.all(q >= figure.lower + margin - 1e-12) and np.all(q <= figure.upper - margin + 1e-12)
 
 
 def test_curve_never_overshoots_a_keyframe():
@@ -122,7 +123,7 @@ def test_stop_decelerates_within_limits_and_stays(figure):
     # it came to rest about where braking at max_accel from the stop-time velocity ends
     i = 59
     expected = q[i] + moving * np.abs(moving) / (2 * figure.max_accel)
-    np.testing.assert_allclose(q[-1], np.clip(expected, figure.lower, figure.upper), atol=0.05)
+    np.testing.assert_allclose(q[-1], np.clip(expected, planner.lower, planner.upper), atol=0.05)
 
 
 def test_hold_arrives_and_waits_then_resume_continues(figure):
@@ -162,7 +163,8 @@ def test_bad_keyframes_and_tempi_are_refused(figure):
         planner.set_tempo(0.0, 0.0)
     beyond = figure.upper + 1.0
     planner.push(beyond)
-    assert np.array_equal(planner.queue[0][0], figure.upper)  # targets are clipped to the servo limits
+    margined = figure.upper - figure.safety.joint_margin
+    np.testing.assert_allclose(planner.queue[0][0], margined)  # clipped to the limits the gate enforces
 
 
 def test_reset_after_stop_starts_afresh_and_replan_keeps_hold(figure):

@@ -89,8 +89,9 @@ class Planner:
         self.figure = figure
         self.rate_hz = float(rate_hz)
         self.period = 1.0 / self.rate_hz
-        self.lower = np.asarray(figure.lower, dtype=float)
-        self.upper = np.asarray(figure.upper, dtype=float)
+        margin = float(figure.safety.joint_margin)  # aim inside the gate's limits, so it need not project
+        self.lower = np.asarray(figure.lower, dtype=float) + margin
+        self.upper = np.asarray(figure.upper, dtype=float) - margin
         self.max_speed = np.asarray(figure.max_speed, dtype=float)
         self.max_accel = np.asarray(figure.max_accel, dtype=float)
         self._half_inv_accel = 0.5 / self.max_accel
@@ -126,7 +127,7 @@ class Planner:
 
     # --- input -------------------------------------------------------------------------------------
     def push(self, angles, beats: float = 1.0) -> None:
-        """Queue a keyframe target (servo order, rad; clipped to the servo limits)."""
+        """Queue a keyframe target (servo order, rad; clipped to the servo limits less the joint margin)."""
         if not (beats > 0 and np.isfinite(beats)):
             raise ValueError(f"beats must be a positive number, got {beats!r}")
         self.queue.append((np.clip(self._valid_angles(angles), self.lower, self.upper), float(beats)))
