@@ -29,8 +29,15 @@ def _queued(figure, keys: np.ndarray, tempo: float) -> Planner:
     return planner
 
 
-def _run(planner: Planner, times) -> np.ndarray:
-    return np.array([planner.sample(t) for t in times])
+def _run(planner: Planner, times, at=()) -> np.ndarray:
+    """Sample at `times`; `at`: (time, action(t)) pairs run just before the tick at that time."""
+    out = []
+    for t in times:
+        for when, action in at:
+            if abs(t - when) < 0.005:
+                action(t)
+        out.append(planner.sample(t))
+    return np.array(out)
 
 
 def test_slow_keyframes_are_passed_exactly_on_time(figure):
@@ -75,15 +82,8 @@ def test_curve_never_overshoots_a_keyframe():
 def test_tempo_change_mid_segment_has_no_jump(figure):
     keys = _keyframes(figure, 8, 0.1, seed=3)
     planner = _queued(figure, keys, 40.0)
-    times = np.arange(1, 1200) * 0.01
-    out = []
-    for t in times:
-        if abs(t - 2.345) < 0.005:
-            planner.set_tempo(90.0, t)
-        if abs(t - 5.005) < 0.005:
-            planner.set_tempo(30.0, t)
-        out.append(planner.sample(t))
-    q = np.array(out)
+    q = _run(planner, np.arange(1, 1200) * 0.01,
+             [(2.345, lambda t: planner.set_tempo(90.0, t)), (5.005, lambda t: planner.set_tempo(30.0, t))])
     v = np.diff(q, axis=0) / 0.01
     a = np.diff(v, axis=0) / 0.01
     assert np.all(np.abs(a) <= figure.max_accel * (1 + 1e-6))  # velocity continuous (bounded change)
@@ -107,14 +107,13 @@ def test_late_tick_lands_on_the_curve(figure):
 def test_stop_decelerates_within_limits_and_stays(figure):
     keys = _keyframes(figure, 10, 0.8, seed=5)
     planner = _queued(figure, keys, 200.0)
-    ticks = np.arange(1, 600) * 0.01
-    out = []
-    for t in ticks:
-        if abs(t - 0.6) < 0.005:
-            moving = planner.v.copy()
-            planner.stop(t)
-        out.append(planner.sample(t))
-    q = np.array(out)
+    velocity_at_stop = []
+
+    def stop(t):
+        velocity_at_stop.append(planner.v.copy())
+        planner.stop(t)
+    q = _run(planner, np.arange(1, 600) * 0.01, [(0.6, stop)])
+    moving = velocity_at_stop[0]
     assert np.abs(moving).max() > 1.0
     a = np.diff(np.diff(q, axis=0), axis=0) / 1e-4
     assert np.all(np.abs(a) <= figure.max_accel * (1 + 1e-6))
