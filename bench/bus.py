@@ -1,8 +1,8 @@
 """Servo buses at show rate: 20 servos on an emulated pty bus, 100 Hz ticks for 5 s per row.
 
 Every tick one SYNC_WRITE of all goals; every READ_EVERY-th tick one state read (Dynamixel 2.0: SYNC_READ of
-Present_Current..Present_Temperature plus one round-robin READ of Hardware Error Status; 1.0: a READ per
-servo, there is no sync read; Feetech: SYNC_READ of Present_Position..Status). The emulator runs in its own
+Present_Current..Present_Temperature plus one round-robin READ of Hardware Error Status; 1.0: one BULK_READ
+on MX, a READ per servo on AX, which have neither; Feetech: SYNC_READ of Present_Position..Status). The emulator runs in its own
 process (`chaoperform emulate`), as a servo chain would. Each tick's bus time is compared with the wire time
 of its bytes at 1 Mbps (10 bits per byte); a pty has no baud rate, so what it measures is the driver's and
 the emulator's overhead, which a real adapter adds to the wire time. CPU is the bus owner thread's
@@ -47,8 +47,10 @@ def setups(n: int) -> list[Setup]:
               14 + 5 * n, (14 + n) + n * (11 + x_state) + 14 + 12),
         Setup("Dynamixel 2.0 XM430, read every tick", "dynamixel", "XM430-W350", {"protocol": 2.0},
               14 + 5 * n, (14 + n) + n * (11 + x_state) + 14 + 12, read_every=1),
-        Setup("Dynamixel 1.0 MX-28, read every 4th", "dynamixel", "MX-28", {"protocol": 1.0},
-              8 + 3 * n, n * (8 + 6 + 8)),
+        Setup("Dynamixel 1.0 MX-28 (BULK_READ), read every 4th", "dynamixel", "MX-28", {"protocol": 1.0},
+              8 + 3 * n, (7 + 3 * n) + n * (6 + 8)),
+        Setup("Dynamixel 1.0 AX-12A (a READ each), read every 4th", "dynamixel", "AX-12A",
+              {"protocol": 1.0, "model": "AX-12A"}, 8 + 3 * n, n * (8 + 6 + 8)),
         Setup("Feetech STS3215, read every 4th", "feetech", "STS3215", {"model": "STS3215"},
               8 + 3 * n, (8 + n) + n * (6 + 10)),
     ]

@@ -76,3 +76,24 @@ def test_reboot_is_not_available_on_protocol_1(rig):
     _, bus = rig
     with pytest.raises(NotImplementedError):
         bus.reboot(1)
+
+
+def test_an_all_mx_chain_is_read_with_one_bulk_read():
+    servos = [(1, "MX-28"), (2, "MX-64"), (3, "MX-106")]
+    with dynamixel_bus(servos) as emu:
+        with DynamixelBus(emu.port, protocol=1, models_by_id=dict(servos), timeout_ms=25, retries=1) as bus:
+            bus.set_torque([1, 2, 3], True)
+            emu.servos[2].external_load = 0.5
+            time.sleep(0.05)
+            state = bus.read_state([1, 2, 3])
+            assert [s.position for s in state.values()] == [2048, 2048, 2048]
+            assert state[2].load == pytest.approx(0.5, abs=0.002) and state[1].load == 0.0
+            bulk = [e for e in emu.events if e.get("instruction") == "BULK_READ"]
+            assert len(bulk) == 1 and not any(e.get("instruction") == "READ" and e["id"] == 3 for e in emu.events[-3:])
+            emu.inject(Fault("overload", 3))
+            assert bus.read_state([1, 2, 3])[3].hardware_error_names == ("overload",)
+            for spec, error in (("drop:2", BusTimeout), ("short:2", CorruptReply), ("corrupt:1", CorruptReply)):
+                emu.clear_faults()
+                emu.inject(Fault.parse(spec))
+                with pytest.raises(error):
+                    bus.read_state([1, 2, 3])

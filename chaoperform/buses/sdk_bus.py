@@ -199,15 +199,18 @@ class SdkBus(Bus):
         raise NotImplementedError
 
     def _sync_read(self, address: int, length: int, ids: list[int]) -> dict[int, Any]:
-        """SYNC_READ through the SDK's GroupSyncRead request; every reply checked whole by `_unpack`
-        (the SDK's own receive path drops the error byte). Missing servos -> BusTimeout naming them."""
+        """SYNC_READ through the SDK's GroupSyncRead request; replies collected by `_collect`."""
         group = self.sdk.GroupSyncRead(self._port, self._packets, address, length)
         for servo_id in ids:
             group.addParam(servo_id)
-        what = f"sync read of servos {ids}"
+        return self._collect(group.txPacket, ids, length, f"sync read of servos {ids}")
 
+    def _collect(self, request: Callable[[], int], ids: list[int], length: int, what: str) -> dict[int, Any]:
+        """Send a multi-reply request (SDK result code), then take one status packet per id in order, each
+        checked whole by `_unpack` (the SDK's own receive path drops the error byte). Missing servos ->
+        BusTimeout naming them."""
         def exchange() -> dict[int, Any]:
-            self._check(group.txPacket(), what)
+            self._check(request(), what)
             replies: dict[int, Any] = {}
             pending = list(ids)
             while pending:

@@ -229,7 +229,9 @@ class DynamixelBus(SdkBus):
             return {}
         if self.wide:
             replies = self._retry(lambda: self._sync_read(self._state_start, self._state_len, ids))
-        else:   # Protocol 1.0 has no sync read
+        elif all(self._model(i).name in self.table.extra["bulk_read_models"] for i in ids):
+            replies = self._retry(lambda: self._bulk_read_1(ids))
+        else:   # AX servos: no sync or bulk read on Protocol 1.0, a READ each
             replies = {i: self._read_block(i, self._state_start, self._state_len, f"servo {i} state") for i in ids}
         now = time.monotonic()
         polled = ids[self._poll % len(ids)]
@@ -244,11 +246,18 @@ class DynamixelBus(SdkBus):
                 raise CommandRejected(servo_id, error, models.rejection_text(self.table, error))
         return {i: self._state(i, replies[i][1], now) for i in ids}
 
+    def _bulk_read_1(self, ids: list[int]) -> dict[int, tuple[int, bytes]]:
+        """Protocol 1.0 BULK_READ (MX only) of the state block: one request, a status per servo in order.
+        Sent with PacketHandler.bulkReadTx (dynamixel_sdk 4.1's GroupBulkRead passes it an extra argument)."""
+        param = [v for i in ids for v in (self._state_len, i, self._state_start)]
+        return self._collect(lambda: self._packets.bulkReadTx(self._port, param, len(param)), ids,
+                             self._state_len, f"bulk read of servos {ids}")
+
     def _receive(self) -> tuple[list[int], int]:
-        return self._packets.rxPacket(self._port, False)
+        return self._packets.rxPacket(self._port, False) if self.wide else self._packets.rxPacket(self._port)
 
     def _reply_id(self, rx: list[int]) -> int:
-        return rx[4]
+        return rx[4] if self.wide else rx[2]
 
     def _state(self, servo_id: int, block: bytes, now: float) -> ServoState:
         values = self.table.decode_block(self._state_start, block)

@@ -3,7 +3,7 @@
 Full control table per servo from buses/dynamixel/tables/, EEPROM locked while torque is on (2.0) or by
 the Lock register (1.0), Status Return Level, Return Delay Time, no replies to broadcasts (except PING),
 PING (incl. broadcast), READ, WRITE, REG_WRITE/ACTION, FACTORY_RESET, REBOOT, SYNC_READ, SYNC_WRITE,
-BULK_READ, BULK_WRITE. Hardware errors set the alert bit (2.0) / error bits (1.0) and register 70, and
+BULK_READ (1.0: MX only), BULK_WRITE. Hardware errors set the alert bit (2.0) / error bits (1.0) and register 70, and
 switch the torque off per the Shutdown mask; only REBOOT clears them (2.0; 1.0 clears on re-enabling torque
 once the cause is gone).
 """
@@ -296,14 +296,17 @@ class DynamixelCodec(Codec):
         return []
 
     def _do_bulk_read(self, bus: EmulatedBus, ins: Instruction, targets: list) -> list[Reply]:
-        if not self.wide:
-            return []
+        """2.0: (id addr(2) len(2))...; 1.0 (MX only): 00 then (len id addr)..."""
+        if self.wide:
+            entries = [(e[0], e[1] | e[2] << 8, e[3] | e[4] << 8)
+                       for e in (ins.params[o: o + 5] for o in range(0, len(ins.params) - 4, 5))]
+        else:
+            entries = [(e[1], e[2], e[0]) for e in (ins.params[o: o + 3] for o in range(1, len(ins.params) - 2, 3))]
         replies = []
-        for offset in range(0, len(ins.params) - 4, 5):
-            entry = ins.params[offset: offset + 5]
-            servo = bus.present(entry[0])
-            if servo is not None:
-                replies += self._read(servo, entry[1] | entry[2] << 8, entry[3] | entry[4] << 8)
+        for servo_id, address, length in entries:
+            servo = bus.present(servo_id)
+            if servo is not None and (self.wide or servo.model.name in servo.table.extra["bulk_read_models"]):
+                replies += self._read(servo, address, length)
         return replies
 
     def _do_bulk_write(self, bus: EmulatedBus, ins: Instruction, targets: list) -> list[Reply]:
