@@ -10,7 +10,7 @@ import time
 
 import pytest
 import serial
-from dynamixel_sdk import PacketHandler, PortHandler
+from dynamixel_sdk import COMM_RX_TIMEOUT, PacketHandler, PortHandler
 
 from chaoperform.buses.base import BusTimeout, PortBusy
 from chaoperform.buses.dynamixel import DynamixelBus
@@ -97,14 +97,17 @@ def test_event_record_is_json_lines_with_decoded_writes(tmp_path):
     assert times == sorted(times) and lines == emu.events
 
 
-def test_emulator_survives_the_host_reopening_the_port():
-    with dynamixel_bus([(1, "XM430-W350")]) as emu:
+def test_emulator_survives_the_host_reopening_the_port_and_hears_only_its_baud_rate():
+    with dynamixel_bus([(1, "XM430-W350"), (2, "XM430-W350")]) as emu:
+        emu.servos[2].set_baud(57600)
         packets = PacketHandler(2.0)
         for _ in range(3):
             port = PortHandler(emu.port)
             port.openPort()
-            port.setBaudRate(57600)               # closes and reopens, as every SDK baud change does
-            assert packets.ping(port, 1) == (1020, 0, 0)
+            for baud, answering in ((57600, 2), (1_000_000, 1)):
+                port.setBaudRate(baud)            # closes and reopens, as every SDK baud change does
+                assert packets.ping(port, answering) == (1020, 0, 0)
+                assert packets.ping(port, 3 - answering)[1] == COMM_RX_TIMEOUT
             port.closePort()
 
 

@@ -37,19 +37,19 @@ HELP = "serve an emulated servo bus on a pty (prints its path) until stopped"
 DEFAULT_MODEL = {"dynamixel": "XM430-W350", "feetech": "STS3215"}
 
 
-def _dynamixel(servos: list[tuple[int, str]], protocol: float | None, record: str | None) -> EmulatedBus:
+def _dynamixel(servos: list[tuple[int, str]], args: argparse.Namespace, baud: int) -> EmulatedBus:
     from chaoperform.buses.emulators.dynamixel import dynamixel_bus
 
-    return dynamixel_bus(servos, protocol=protocol, record=record)
+    return dynamixel_bus(servos, protocol=args.protocol, baud=baud, record=args.record)
 
 
-def _feetech(servos: list[tuple[int, str]], protocol: float | None, record: str | None) -> EmulatedBus:
+def _feetech(servos: list[tuple[int, str]], args: argparse.Namespace, baud: int) -> EmulatedBus:
     from chaoperform.buses.emulators.feetech import feetech_bus
 
-    return feetech_bus(servos, record=record)
+    return feetech_bus(servos, record=args.record)
 
 
-EMULATORS: dict[str, Callable[[list[tuple[int, str]], float | None, str | None], EmulatedBus]] = {
+EMULATORS: dict[str, Callable[[list[tuple[int, str]], argparse.Namespace, int], EmulatedBus]] = {
     "dynamixel": _dynamixel, "feetech": _feetech}
 
 
@@ -62,12 +62,14 @@ def configure(parser: argparse.ArgumentParser) -> None:
                         help="Dynamixel protocol (default: the models' own)")
     parser.add_argument("--fault", action="append", default=[], metavar="KIND[:ID[:VALUE]]",
                         help=f"inject a fault (repeatable): {', '.join(FAULT_KINDS)}")
+    parser.add_argument("--baud", type=int, help="the servos' baud rate; they ignore a host at another rate "
+                        "(default: the figure's, else 1000000; Dynamixel only)")
     parser.add_argument("--record", help="append every host instruction to this JSON-lines file")
     parser.add_argument("--link", help="also make this path a symlink to the pty (replaced if it is a link)")
 
 
-def _servos(args: argparse.Namespace) -> tuple[list[tuple[int, str]], dict[int, int]]:
-    """(id, model) pairs and start positions (ticks) from the figure or --ids."""
+def _servos(args: argparse.Namespace) -> tuple[list[tuple[int, str]], dict[int, int], int]:
+    """(id, model) pairs, start positions (ticks) and baud rate from the figure or --ids."""
     if args.figure:
         from chaoperform.figure.definition import load_figure
 
@@ -75,17 +77,21 @@ def _servos(args: argparse.Namespace) -> tuple[list[tuple[int, str]], dict[int, 
         if figure.bus.kind not in (args.kind, "sim"):
             raise InputError(figure.path, "bus.kind", f"the figure has {figure.bus.kind} servos, not {args.kind}")
         ticks = figure.to_ticks(figure.safe_pose)
-        return [(s.id, s.model) for s in figure.servos], {s.id: int(t) for s, t in zip(figure.servos, ticks)}
+        return ([(s.id, s.model) for s in figure.servos], {s.id: int(t) for s, t in zip(figure.servos, ticks)},
+                args.baud or figure.bus.baud)
     if not args.ids:
         raise InputError("emulate", None, "give --figure NAME or --ids 1-6")
     model = args.model or DEFAULT_MODEL[args.kind]
-    return [(i, model) for i in parse_ids(args.ids, args.kind)], {}
+    return [(i, model) for i in parse_ids(args.ids, args.kind)], {}, args.baud or 1_000_000
 
 
 def run(args: argparse.Namespace) -> int:
-    servos, start = _servos(args)
+    servos, start, baud = _servos(args)
     faults = [Fault.parse(spec) for spec in args.fault]
-    bus = EMULATORS[args.kind](servos, args.protocol, args.record)
+    try:
+        bus = EMULATORS[args.kind](servos, args, baud)
+    except ValueError as err:
+        raise InputError("--baud", None, str(err)) from None
     for servo_id, ticks in start.items():
         bus.move(servo_id, ticks)
         bus.servos[servo_id].set(bus.servos[servo_id].ROLES["goal"], ticks)

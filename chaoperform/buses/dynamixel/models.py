@@ -52,3 +52,19 @@ def rejection_text(table: ControlTable, error: int) -> str:
     hardware = error_bits(table, set(HARDWARE_BITS_1))
     bits = {int(b): n for b, n in table.extra["status_error_bits"].items()}
     return ", ".join(n for b, n in sorted(bits.items()) if error & ~hardware & (1 << b)) or f"error 0x{error:02x}"
+
+
+def baud_rate(table: ControlTable, code: int) -> int:
+    """Baud rate of a Baud_Rate register value: 2.0 a code table, 1.0 2 Mbps / (value + 1)."""
+    if "baud_codes" in table.extra:
+        return int(table.extra["baud_codes"].get(str(code), 0))
+    return round(2_000_000 / (code + 1))
+
+
+def baud_code(table: ControlTable, rate: int) -> int:
+    if "baud_codes" in table.extra:
+        codes = {int(r): int(c) for c, r in table.extra["baud_codes"].items()}
+        if rate not in codes:
+            raise ValueError(f"{table.name} servos have no {rate} baud setting; choose from {sorted(codes)}")
+        return codes[rate]
+    return max(0, round(2_000_000 / rate) - 1)

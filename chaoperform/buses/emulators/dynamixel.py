@@ -56,6 +56,12 @@ class DynamixelServo(EmulatedServo):
     def eeprom_locked(self) -> bool:
         return self.torque_on() if self.wide else bool(self.get("Lock"))
 
+    def baud(self) -> int:
+        return models.baud_rate(self.table, self.get("Baud_Rate"))
+
+    def set_baud(self, rate: int) -> None:
+        self.set("Baud_Rate", models.baud_code(self.table, rate))
+
     def publish(self) -> None:
         super().publish()
         if self.wide:
@@ -321,10 +327,13 @@ class DynamixelCodec(Codec):
         return []
 
 
-def dynamixel_bus(servos: Iterable[tuple[int, str]], *, protocol: float | None = None,
+def dynamixel_bus(servos: Iterable[tuple[int, str]], *, protocol: float | None = None, baud: int = 1_000_000,
                   record: str | Path | None = None, seed: int = 0) -> EmulatedBus:
-    """An emulated Dynamixel bus with (id, model name) servos; the protocol follows the models' table."""
+    """An emulated Dynamixel bus with (id, model name) servos listening at `baud` (they answer a host at that
+    rate only, as on a real bus); the protocol follows the models' table."""
     emulated = [DynamixelServo(servo_id, model) for servo_id, model in servos]
+    for servo in emulated:
+        servo.set_baud(baud)
     if protocol is None:
         protocol = emulated[0].table.protocol if emulated else 2.0
     return EmulatedBus(DynamixelCodec(protocol), emulated, record=record, seed=seed)

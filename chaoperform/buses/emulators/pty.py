@@ -29,6 +29,7 @@ import json
 import os
 import random
 import select
+import termios
 import threading
 import time
 import tty
@@ -52,6 +53,8 @@ FAULT_KINDS = {
     "close": "the emulator closes the port under the host (after VALUE s, default now)",
 }
 _SERVO_FAULTS = {"drop", "corrupt", "late", "short"}
+_SPEEDS = {getattr(termios, name): int(name[1:]) for name in dir(termios)
+           if name.startswith("B") and name[1:].isdigit()}
 _MAX_STEP_S = 0.05
 _IDLE_STEP_S = 0.1   # the first reply after a long idle spell used to pay for stepping the whole spell
 
@@ -200,6 +203,10 @@ class EmulatedServo:
     def eeprom_locked(self) -> bool:
         return self.torque_on()
 
+    def baud(self) -> int | None:
+        """The baud rate the servo listens at (None: any). A servo hears only a host at its own rate."""
+        return None
+
     # -- motion model ---------------------------------------------------------------------------------
     def torque_on(self) -> bool:
         return bool(self.get(self.ROLES["torque"]))
@@ -293,6 +300,7 @@ class EmulatedBus:
         self._timers: list[tuple[float, int, Fault]] = []
         self._last = time.monotonic()
         self._writes: list[dict[str, Any]] = []
+        self.host_baud: int | None = None
         self.closed = False
 
     # -- lifecycle ------------------------------------------------------------------------------------
@@ -327,12 +335,24 @@ class EmulatedBus:
 
     # -- knobs ----------------------------------------------------------------------------------------
     def present(self, servo_id: int) -> EmulatedServo | None:
-        """The servo answering at `servo_id`, or None (absent or vanished)."""
+        """The servo answering at `servo_id`, or None (absent, vanished, or listening at another baud rate)."""
         servo = self.servos.get(servo_id)
-        return servo if servo is not None and servo.online else None
+        return servo if servo is not None and self._hears(servo) else None
 
     def present_servos(self) -> list[EmulatedServo]:
-        return [s for _, s in sorted(self.servos.items()) if s.online]
+        return [s for _, s in sorted(self.servos.items()) if self._hears(s)]
+
+    def _hears(self, servo: EmulatedServo) -> bool:
+        rate = servo.baud()
+        return servo.online and (rate is None or self.host_baud is None or abs(rate - self.host_baud) <= 0.03 * rate)
+
+    def _read_host_baud(self) -> int | None:
+        """The baud rate the host set on the port (a pty keeps the termios speed the host asked for)."""
+        try:
+            speed = termios.tcgetattr(self._slave)[4]
+        except termios.error:
+            return None
+        return _SPEEDS.get(speed)
 
     def inject(self, fault: Fault) -> None:
         """Arm a fault knob now (`vanish` and `close` with a VALUE fire after VALUE seconds)."""
@@ -447,6 +467,7 @@ class EmulatedBus:
     def _handle(self, instruction: Instruction) -> None:
         now = time.monotonic()
         self.advance(now)
+        self.host_baud = self._read_host_baud()
         self._writes = []
         replies = self.codec.execute(self, instruction)
         self._record({"event": "instruction", **self.codec.describe(instruction), "writes": self._writes})
