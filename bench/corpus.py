@@ -67,16 +67,19 @@ def build_case(files: list[str]) -> dict:
     t0 = time.perf_counter()
     corpus = load_corpus(genres, source.skeleton)
     t1 = time.perf_counter()
-    model = build_model(corpus, Cluster(), 0.25)
+    model = build_model(corpus, Cluster(12.0), 0.25)
     t2 = time.perf_counter()
-    open_model(genres, source, Cluster(), 0.25)  # cold: builds again and saves
+    auto = build_model(corpus, Cluster(), 0.25)
     t3 = time.perf_counter()
-    _, cached = open_model(genres, source, Cluster(), 0.25)
+    open_model(genres, source, Cluster(12.0), 0.25)  # cold: parses, builds again and saves
     t4 = time.perf_counter()
+    _, cached = open_model(genres, source, Cluster(12.0), 0.25)
+    t5 = time.perf_counter()
     assert cached
     return {"frames": model.meta["frames"], "states": len(model.centers), "edges": len(model.edges["u"]),
             "joint_states": int(sum(len(c) for c in model.tables.centers)),
-            "parse_s": t1 - t0, "build_s": t2 - t1, "warm_s": t4 - t3,
+            "auto_deg": auto.meta["discretisation"]["threshold_deg"], "auto_states": len(auto.centers),
+            "parse_s": t1 - t0, "build_s": t2 - t1, "auto_s": t3 - t2, "cold_s": t4 - t3, "warm_s": t5 - t4,
             "peak_mb": resource.getrusage(resource.RUSAGE_SELF).ru_maxrss / 1024}
 
 
@@ -90,7 +93,7 @@ def query_case(files: list[str]) -> dict:
 
     source = load_motion(SALSA / "60_02_scaled.bvh")
     frames = select_keyframes(source, 4)
-    model, _ = open_model([Genre("bench", files)], source, Cluster(), 0.25)
+    model, _ = open_model([Genre("bench", files)], source, Cluster(12.0), 0.25)
     rng = np.random.default_rng(1)
     pairs = rng.integers(0, len(frames), size=(QUERIES, 2))
     out = {}
@@ -129,13 +132,16 @@ def main() -> None:
         corpora["shared CMU salsa pair"] = sorted(map(str, (SHARED / "cmu_salsa").glob("*.bvh")))
     with tempfile.TemporaryDirectory() as tmp:
         corpora[f"salsa x{COPIES}, 4 deg apart"] = tiled_corpus(Path(tmp))
-        print("graph build, cluster 12 deg, keyframe period 0.25 s, fresh process each")
-        print(f"{'corpus':<28} {'frames':>7} {'states':>7} {'edges':>7} {'joint st.':>9} {'parse s':>8} "
-              f"{'build s':>8} {'warm s':>7} {'peak MB':>8}")
+        print("graph build at keyframe period 0.25 s, fresh process each: parse = reading the BVH files; build =")
+        print("cluster 12 deg + graph + joint tables; auto = the same with the radius bisected; cold = parse + build +")
+        print("cache write; warm = start from the cache")
+        print(f"{'corpus':<28} {'frames':>7} {'states':>7} {'edges':>6} {'joint st.':>9} {'parse s':>8} "
+              f"{'build s':>8} {'auto s':>7} {'(deg, st.)':>11} {'cold s':>7} {'warm s':>7} {'peak MB':>8}")
         for name, files in corpora.items():
             r = run_child("build_case", files, tempfile.mkdtemp(dir=tmp))
-            print(f"{name:<28} {r['frames']:>7} {r['states']:>7} {r['edges']:>7} {r['joint_states']:>9} "
-                  f"{r['parse_s']:>8.2f} {r['build_s']:>8.2f} {r['warm_s']:>7.2f} {r['peak_mb']:>8.0f}")
+            print(f"{name:<28} {r['frames']:>7} {r['states']:>7} {r['edges']:>6} {r['joint_states']:>9} "
+                  f"{r['parse_s']:>8.2f} {r['build_s']:>8.2f} {r['auto_s']:>7.2f} "
+                  f"{r['auto_deg']:>5g}, {r['auto_states']:<4} {r['cold_s']:>7.2f} {r['warm_s']:>7.2f} {r['peak_mb']:>8.0f}")
         print(f"\nbridge query latency, {QUERIES} random keyframe pairs of 60_02 at 4 Hz, nothing cached (ms)")
         print(f"{'corpus':<28} {'method':<14} {'p50':>7} {'p99':>7} {'max':>7} {'bridged':>8}")
         for name in (f"salsa x{COPIES}, 4 deg apart", "shared CMU salsa pair"):

@@ -134,7 +134,7 @@ def test_style_mixing_of_martial_arts_and_dance(bandai_dir, work):
     # every bridge walks only successions of the genres that weigh something
     source = load_motion(dance)
     genres = [Genre("genre1", list(map(str, martial))), Genre("dance", [str(dance)])]
-    model, _ = open_model(genres, source, Cluster(), period_of(record))
+    model, _ = open_model(genres, source, Cluster(), period_of(record), keyframes=record["source"]["keyframe_frames"])
     seq = [p["source_index"] for p in record["postures"]]
     for weights, genre in (([1.0, 0.0], 0), ([0.0, 1.0], 1)):
         sm = Smoother(model, source, record["source"]["keyframe_frames"], genre_weights=weights)

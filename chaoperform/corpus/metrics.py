@@ -42,7 +42,8 @@ def smoother_from_record(record: dict):
         discretiser = Cluster(None if d.get("auto") else d["threshold_deg"], d["k"])
     source = load_motion(record["source"]["file"])
     genres = [Genre(g["genre"], g["files"], g["weight"]) for g in sm["corpus"]]
-    model, _ = open_model(genres, source, discretiser, sm["step_s"], sm["joint_threshold_deg"], sm["joint_map"])
+    model, _ = open_model(genres, source, discretiser, sm["step_s"], sm["joint_threshold_deg"], sm["joint_map"],
+                          keyframes=record["source"]["keyframe_frames"])
     options = Options(sm["method"], sm["weights"], sm["temperature"], sm["k_paths"], sm["max_bridge"], sm["seed"],
                       sm["fallback"], sm["match_limit_deg"])
     return lambda: Smoother(model, source, record["source"]["keyframe_frames"], options), source

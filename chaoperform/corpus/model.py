@@ -14,7 +14,7 @@ from chaoperform.corpus.discretise.cluster import AUTO_CONNECTED
 from chaoperform.corpus.graph import PostureGraph, count_graph, successions
 from chaoperform.corpus.jointwise import JointModel, JointTables, fit_tables
 from chaoperform.corpus.options import DEFAULT_JOINT_THRESHOLD_DEG
-from chaoperform.corpus.posture import features, joint_weights
+from chaoperform.corpus.posture import features, joint_weights, nearest
 from chaoperform.corpus.sources import Corpus, frames_of
 from chaoperform.errors import InputError
 
@@ -86,8 +86,11 @@ def steps_for(corpus: Corpus, step_s: float) -> list[int]:
 
 
 def build_model(corpus: Corpus, discretiser: Discretiser, step_s: float,
-                joint_threshold_deg: float = DEFAULT_JOINT_THRESHOLD_DEG) -> CorpusModel:
-    """Discretise every corpus frame, count successions one keyframe period apart, fit joint tables."""
+                joint_threshold_deg: float = DEFAULT_JOINT_THRESHOLD_DEG, anchors: np.ndarray | None = None) -> CorpusModel:
+    """Discretise every corpus frame, count successions one keyframe period apart, fit joint tables.
+
+    ``anchors``: features (K, J, 4) of the postures to be bridged (the source's keyframes); an auto
+    discretisation must connect them rather than the whole corpus."""
     if not corpus.motions or sum(len(m) for m in corpus.motions) == 0:
         raise InputError("--corpus", None, "the corpus is empty")
     skel = corpus.skeleton
@@ -98,12 +101,22 @@ def build_model(corpus: Corpus, discretiser: Discretiser, step_s: float,
     bounds = list(zip(starts[:-1].tolist(), starts[1:].tolist()))
     steps = steps_for(corpus, step_s)
     ladder = discretiser.ladder() if hasattr(discretiser, "ladder") else [discretiser]
-    for tried in ladder:  # finest first: stop at the first whose graph is connected enough
-        symbols = tried.fit(feats, weights, skel)
-        graph = count_graph(symbols.labels, len(symbols.exemplars), bounds, steps, corpus.file_genres, corpus.genres)
-        connected = connected_fraction(graph, symbols.labels)
-        if connected >= AUTO_CONNECTED:
-            break
+    fits: dict[int, tuple] = {}
+
+    def fit(i: int) -> tuple:
+        if i not in fits:
+            symbols = ladder[i].fit(feats, weights, skel)
+            graph = count_graph(symbols.labels, len(symbols.exemplars), bounds, steps, corpus.file_genres, corpus.genres)
+            members = symbols.labels if anchors is None else nearest(anchors, symbols.centers, weights)[0]
+            fits[i] = symbols, graph, connected_fraction(graph, members)
+        return fits[i]
+
+    lo, hi = 0, len(ladder) - 1  # bisect for the finest radius connected enough (coarser connects more)
+    while lo < hi:
+        mid = (lo + hi) // 2
+        lo, hi = (lo, mid) if fit(mid)[2] >= AUTO_CONNECTED else (mid + 1, hi)
+    chosen = lo
+    symbols, graph, connected = fit(chosen)
     file_of, frame_of = frames_of(corpus)
     ex = symbols.exemplars
     rot = np.zeros((len(ex),) + feats.shape[1:])
@@ -115,7 +128,7 @@ def build_model(corpus: Corpus, discretiser: Discretiser, step_s: float,
     meta = {
         "format": MODEL_FORMAT, "files": corpus.files, "step_s": step_s, "steps": steps,
         "genres": [{"name": g.name, "weight": g.weight, "files": len(g.files)} for g in corpus.genres],
-        "discretisation": tried.params() | {"states": len(ex), "connected": round(connected, 4),
+        "discretisation": ladder[chosen].params() | {"states": len(ex), "connected": round(connected, 4),
                                             "auto": len(ladder) > 1}, "joint_threshold_deg": joint_threshold_deg,
         "skeleton": list(skel.names), "frames": int(len(feats)), "state_names": symbols.names,
         "corpus_nll": corpus_nll(graph, symbols.labels, bounds, steps),
@@ -127,12 +140,14 @@ def build_model(corpus: Corpus, discretiser: Discretiser, step_s: float,
                        edges, tables)
 
 
-def connected_fraction(graph: PostureGraph, labels: np.ndarray) -> float:
-    """Fraction of corpus frames whose state lies in the largest strongly connected component."""
+def connected_fraction(graph: PostureGraph, members: np.ndarray) -> float:
+    """Largest fraction of ``members`` (states of frames or keyframes) within one strongly connected component."""
     if graph.graph.number_of_edges() == 0:
         return 0.0
-    largest = max(nx.strongly_connected_components(graph.graph), key=len)
-    return float(np.isin(labels, np.fromiter(largest, dtype=np.int64)).mean())
+    component = np.zeros(graph.n_states, dtype=np.int64)
+    for n, states in enumerate(nx.strongly_connected_components(graph.graph)):
+        component[list(states)] = n
+    return float(np.bincount(component[members]).max() / len(members))
 
 
 def corpus_nll(graph: PostureGraph, labels: np.ndarray, bounds: list, steps: list[int]) -> float | None:

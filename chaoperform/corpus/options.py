@@ -83,10 +83,12 @@ def period_of(record: dict) -> float:
 
 def open_model(genres: list[Genre], source: Motion, discretiser: Discretiser, step_s: float,
                joint_threshold_deg: float = DEFAULT_JOINT_THRESHOLD_DEG, joint_map_file: str | None = None,
-               use_cache: bool = True) -> tuple[CorpusModel, bool]:
-    """The corpus model for ``source``'s skeleton at keyframe period ``step_s``: cached or built."""
+               use_cache: bool = True, keyframes: list[int] | None = None) -> tuple[CorpusModel, bool]:
+    """The corpus model for ``source``'s skeleton at keyframe period ``step_s``: cached or built.
+    With ``keyframes`` (frames of the source), an auto discretisation connects those postures."""
     from chaoperform.corpus import cache
     from chaoperform.corpus.model import MODEL_FORMAT, build_model
+    from chaoperform.corpus.posture import features
     from chaoperform.corpus.sources import content_hash, load_corpus, read_joint_map
 
     joint_map = read_joint_map(joint_map_file)
@@ -96,10 +98,12 @@ def open_model(genres: list[Genre], source: Motion, discretiser: Discretiser, st
         "format": MODEL_FORMAT, "files": files, "genres": [(g.name, len(g.files)) for g in genres],
         "skeleton": [list(skel.names), list(skel.parents)], "joint_map": joint_map,
         "discretisation": discretiser.params(), "step_s": round(step_s, 9), "joint_threshold": joint_threshold_deg,
+        "anchors": None if keyframes is None else features(source.select(keyframes)).round(6).tolist(),
     })
 
     def build() -> CorpusModel:
-        return build_model(load_corpus(genres, skel, joint_map), discretiser, step_s, joint_threshold_deg)
+        anchors = None if keyframes is None else features(source.select(keyframes))
+        return build_model(load_corpus(genres, skel, joint_map), discretiser, step_s, joint_threshold_deg, anchors)
 
     model, cached = cache.load_or_build(key, build, use_cache)
     model.meta["genres"] = [{"name": g.name, "weight": g.weight, "files": len(g.files)} for g in genres]
@@ -116,7 +120,7 @@ def smoother_from_args(args: argparse.Namespace, source: Motion, record: dict) -
                       getattr(args, "seed", 0) or 0, args.fallback, args.match_limit)
     step = period_of(record)
     model, cached = open_model(genres, source, discretiser_from_args(args), step, args.joint_threshold,
-                               args.joint_map, not args.no_cache)
+                               args.joint_map, not args.no_cache, record["source"]["keyframe_frames"])
     smoother = Smoother(model, source, record["source"]["keyframe_frames"], options)
     settings = {
         "corpus": [{"genre": g.name, "weight": g.weight, "files": g.files} for g in genres],

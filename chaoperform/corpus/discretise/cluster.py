@@ -6,9 +6,10 @@ first frame out of reach joins the nearest existing state within the threshold o
 one vectorised check per run, not per frame. Finally every frame is relabelled to its *nearest*
 exemplar (as new postures are matched), which keeps each frame within the threshold of its state.
 
-auto mode (default): the finest radius of AUTO_LADDER whose posture graph keeps 90 % of the corpus
-frames in one strongly connected component (so almost any posture can reach any other, as motion
-graphs require; Kovar et al. 2002); the model builder walks the ladder (``ladder()``).
+auto mode (default): the finest radius of AUTO_LADDER whose posture graph puts 90 % of the postures
+to be bridged (the source's keyframes; without a source, the corpus frames) in one strongly
+connected component, so that almost any of them can reach any other, as motion graphs require
+(Kovar et al. 2002); the model builder bisects the ladder (``ladder()``), coarser radii connecting more.
 
 k mode: k-center (farthest-point) clustering: k exemplars spread evenly over the postures actually
 danced, rare extreme postures included; each frame goes to its nearest exemplar. Cost O(k F J).
@@ -28,7 +29,7 @@ from chaoperform.motion.skeleton import Skeleton
 
 
 DEFAULT_THRESHOLD_DEG: float | None = None  # auto
-AUTO_LADDER = (10.0, 12.0, 15.0, 18.0, 22.0, 27.0, 33.0)
+AUTO_LADDER = (8.0, 10.0, 12.0, 15.0, 18.0, 22.0, 27.0, 33.0)
 AUTO_CONNECTED = 0.9
 
 
