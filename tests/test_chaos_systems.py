@@ -103,3 +103,9 @@ def test_diverging_system_is_an_input_error():
 def test_lyapunov_exponents_match_the_literature():
     assert largest_lyapunov(Sampling(get_system("lorenz"))) == pytest.approx(0.906, abs=0.04)
     assert largest_lyapunov(Sampling(get_system("rossler"))) == pytest.approx(0.071, abs=0.015)
+
+
+def test_a_non_chaotic_system_that_repeats_points_is_refused():
+    decay = System("decay", 2, lambda x, p: (-x[0], -x[1]), {}, (1.0, 1.0))
+    with pytest.raises(InputError, match="repeats a point"):
+        AttractorPartition(50, Sampling(decay, h=0.5, transient=5000))

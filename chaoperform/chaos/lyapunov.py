@@ -63,8 +63,7 @@ def log_growth(sampling: Sampling, x: list[float], direction: np.ndarray, steps:
 
 def cell_scale(partition: AttractorPartition) -> float:
     """Half the median nearest-neighbour distance between generators: how far a point may stray."""
-    distances, _ = partition.tree.query(partition.generators, k=2)
-    return 0.5 * float(np.median(distances[:, 1]))
+    return 0.5 * float(np.median(partition.spacing))
 
 
 def first_divergence(partition: AttractorPartition, perturbation: float, horizon: int) -> int:

@@ -28,6 +28,11 @@ class AttractorPartition:
         self.x0 = np.array(sampling.system.x0 if x0 is None else x0, dtype=float)
         self.generators, _ = sampling.points(sampling.start(self.x0), n)
         self.tree = cKDTree(self.generators)
+        distances, _ = self.tree.query(self.generators, k=2, workers=1)
+        self.spacing = distances[:, 1]  # distance from each generator to its nearest neighbour
+        if self.spacing.min() == 0.0:
+            raise InputError("--system", None, f"the {sampling.system.name} trajectory repeats a point (a fixed "
+                             "point or cycle), so keyframes would share a cell; choose chaotic parameters")
 
     @property
     def n(self) -> int:
