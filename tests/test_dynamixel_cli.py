@@ -1,24 +1,17 @@
-"""`chaoperform scan`, `emulate` and `calibrate` against the emulated Dynamixel bus."""
+"""`chaoperform scan` and `emulate` against the emulated Dynamixel bus (calibrate: test_bus_common_calibrate.py)."""
 
 from __future__ import annotations
 
-import io
 import json
-import math
-import os
-import shutil
 import signal
 import subprocess
 import sys
-import threading
-import time
 from pathlib import Path
 
 import pytest
 
 from chaoperform.buses.emulators.dynamixel import dynamixel_bus
 from chaoperform.cli import main
-from chaoperform.figure.definition import load_figure
 
 pytestmark = pytest.mark.skipif(sys.platform == "win32", reason="pseudo-terminals need a POSIX system")
 REPO = Path(__file__).resolve().parents[1]
@@ -71,90 +64,3 @@ def test_emulate_prints_its_port_serves_the_figure_and_records(tmp_path):
 def test_emulate_needs_a_figure_or_ids(capsys):
     assert main(["emulate", "dynamixel"]) == 2
     assert "--figure" in capsys.readouterr().err
-
-
-@pytest.fixture
-def figure_copy(tmp_path):
-    """The marionette figure in a scratch folder, so its calibration file lands there."""
-    (tmp_path / "robots").mkdir()
-    shutil.copy(REPO / "robots" / "marionette.toml", tmp_path / "robots")
-    shutil.copytree(REPO / "mjcf", tmp_path / "mjcf")
-    return tmp_path / "robots" / "marionette.toml"
-
-
-class Script:
-    """stdin for an in-process command: lines written by the test while the command runs."""
-
-    def __init__(self, monkeypatch) -> None:
-        read, self._write = os.pipe()
-        monkeypatch.setattr(sys, "stdin", io.TextIOWrapper(os.fdopen(read, "rb")))
-
-    def line(self, text: str = "") -> None:
-        os.write(self._write, (text + "\n").encode())
-
-
-def sync_reads(emu) -> int:
-    return sum(e.get("instruction") == "SYNC_READ" for e in emu.events)
-
-
-def wait_reads(emu, more: int = 2) -> None:
-    target = sync_reads(emu) + more
-    deadline = time.monotonic() + 10
-    while sync_reads(emu) < target:
-        assert time.monotonic() < deadline
-        time.sleep(0.005)
-
-
-def test_calibrate_measures_zero_range_and_is_applied_on_load(figure_copy, monkeypatch):
-    figure = load_figure(figure_copy)
-    servos = [(s.id, s.model) for s in figure.servos]
-    zero = {s.id: 2048 + 5 * s.id for s in figure.servos}             # the horns sit a little off
-    with dynamixel_bus(servos) as emu:
-        for servo_id, ticks in zero.items():
-            emu.move(servo_id, ticks)
-        emu.servos[1].set("Torque_Enable", 1)
-        script = Script(monkeypatch)
-        script.line()                                                 # zero pose: Enter at once
-        result: list[int] = []
-        worker = threading.Thread(target=lambda: result.append(main(
-            ["calibrate", str(figure_copy), "--port", emu.port, "--yes", "--flip", "l_el", "--rate", "200"])))
-        worker.start()
-        wait_reads(emu, 2)                                            # zero read + the measuring loop
-        emu.move(5, zero[5] - 600)                                    # r_el through part of its range
-        wait_reads(emu)
-        emu.move(5, zero[5] + 900)
-        wait_reads(emu)
-        script.line()                                                 # end of the range sweep
-        worker.join(timeout=20)
-        assert result == [0]
-        assert emu.servos[1].get("Torque_Enable") == 0                # torque went off first
-    calibrated = load_figure(figure_copy)
-    assert calibrated.calibration_path == figure_copy.with_name("marionette.calibration.toml")
-    r_el, l_el = calibrated.servos[calibrated.index("r_el")], calibrated.servos[calibrated.index("l_el")]
-    assert r_el.zero_offset == zero[5] and l_el.zero_offset == zero[6]
-    assert l_el.sign == -figure.servos[figure.index("l_el")].sign
-    original = figure.servos[figure.index("r_el")]
-    assert r_el.lower == pytest.approx(max(original.lower, -600 * 2 * math.pi / 4096), abs=1e-4)
-    assert r_el.upper == pytest.approx(min(original.upper, 900 * 2 * math.pi / 4096), abs=1e-4)
-    unmoved = calibrated.servos[calibrated.index("r_knee")]
-    assert (unmoved.lower, unmoved.upper) == (figure.servos[figure.index("r_knee")].lower,
-                                              figure.servos[figure.index("r_knee")].upper)
-
-
-def test_calibrate_detects_a_reversed_servo(figure_copy, monkeypatch):
-    figure = load_figure(figure_copy)
-    with dynamixel_bus([(s.id, s.model) for s in figure.servos]) as emu:
-        script = Script(monkeypatch)
-        script.line()                                                 # zero pose
-        script.line()                                                 # no range sweep
-        result: list[int] = []
-        worker = threading.Thread(target=lambda: result.append(main(
-            ["calibrate", str(figure_copy), "--port", emu.port, "--yes", "--servos", "r_el", "--detect-direction"])))
-        worker.start()
-        wait_reads(emu, 1)                                            # the zero pose is read
-        emu.move(5, 2048 - 300)                                       # "positive" makes the ticks fall
-        script.line()
-        worker.join(timeout=20)
-        assert result == [0]
-    r_el = load_figure(figure_copy).servos[figure.index("r_el")]
-    assert r_el.sign == -figure.servos[figure.index("r_el")].sign
