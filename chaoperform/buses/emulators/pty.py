@@ -13,8 +13,9 @@ How a protocol plugs in:
     `Reply`s to send in bus order ([] for broadcasts or a Status Return Level that forbids a reply);
     `encode(reply)` frames a status packet whose last byte is its checksum/CRC.
   * subclass `EmulatedServo`: set `ROLES` (role -> register name: torque, goal, present, velocity, load,
-    temperature, temperature_limit) and override `speed()` (ticks/s toward the goal), `shutdown_errors()`
-    and `publish()` (write error registers) where the protocol differs.
+    temperature, temperature_limit) and override `speed()` (ticks/s toward the goal), `shutdown_errors()`,
+    `publish()` (write error registers) and `baud()` (the rate it listens at; the core compares it with the
+    speed the host set on the pty, and a servo at another rate neither hears nor answers) where it differs.
 The core applies the fault knobs to every reply (`drop`, `corrupt` = last byte flipped, `late`, `short` = last
 param byte removed before framing, `vanish`), runs the motion model (present position slews toward the goal
 at `speed()`, load from motion and an external load, temperature rising with load², overheat/overload error
