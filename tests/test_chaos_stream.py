@@ -98,3 +98,28 @@ def test_cells_are_nearest_generators(salsa):
 def test_fewer_than_two_keyframes_is_an_input_error():
     with pytest.raises(InputError, match="at least 2 keyframes"):
         AttractorPartition(1, Sampling(get_system("lorenz")))
+
+
+def test_cues_from_another_thread_keep_the_stream_consistent(salsa):
+    import threading
+
+    stream = VariationStream(salsa, 1e-3, chunk=16)
+    pulled: list[int] = []
+    done = threading.Event()
+
+    def pull() -> None:
+        while not done.is_set():
+            pulled.append(next(stream))
+
+    puller = threading.Thread(target=pull)
+    puller.start()
+    for k in range(60):
+        if k % 3:
+            stream.perturb(1e-6 * (k + 1))
+        else:
+            stream.return_to_original()
+    done.set()
+    puller.join()
+    assert pulled and all(0 <= i < salsa.n for i in pulled)
+    stream.return_to_original()
+    assert stream.take(50).tolist() == list(range(50))

@@ -3,11 +3,14 @@
 The stream is unbounded: the live runtime pulls one index per beat. Internally it integrates a chunk
 of points at a time and looks their cells up in one KD-tree query, so a posture costs tens of µs.
 Live cues re-seed it: ``perturb`` nudges the current point, ``return_to_original`` restarts at x0
-(the original itinerary 0, 1, 2, ...), ``set_system`` re-partitions with another attractor.
+(the original itinerary 0, 1, 2, ...), ``set_system`` re-partitions with another attractor. Cues may
+come from another thread than the one pulling indices: a lock keeps them atomic, and ``set_system``
+builds the new partition before taking it, so pulling never waits for a re-partition.
 """
 
 from __future__ import annotations
 
+import threading
 from collections.abc import Callable, Iterator, Mapping, Sequence
 
 import numpy as np
@@ -30,53 +33,60 @@ class VariationStream(Iterator[int]):
         self.perturbation = perturbation
         self.chunk = chunk
         self.emitted = 0
+        self._lock = threading.Lock()
         self._restart(displaced(partition.x0, perturbation))
 
     # -- the iterator -------------------------------------------------------------------------------
     def __next__(self) -> int:
-        if self._pos == len(self._cells):
-            self._fill(self.chunk)
-        self._pos += 1
-        self.emitted += 1
-        return self._cells[self._pos - 1]
+        with self._lock:
+            if self._pos == len(self._cells):
+                self._fill(self.chunk)
+            self._pos += 1
+            self.emitted += 1
+            return self._cells[self._pos - 1]
 
     def take(self, n: int, progress: Progress | None = None) -> np.ndarray:
         """The next ``n`` indices as an array (same values as ``n`` calls of ``next``)."""
         out: list[int] = []
-        while len(out) < n:
-            if self._pos == len(self._cells):
-                self._fill(min(max(n - len(out), self.chunk), BATCH))
-            k = min(n - len(out), len(self._cells) - self._pos)
-            out.extend(self._cells[self._pos:self._pos + k])
-            self._pos += k
-            if progress is not None:
-                progress(len(out))
-        self.emitted += n
+        with self._lock:
+            while len(out) < n:
+                if self._pos == len(self._cells):
+                    self._fill(min(max(n - len(out), self.chunk), BATCH))
+                k = min(n - len(out), len(self._cells) - self._pos)
+                out.extend(self._cells[self._pos:self._pos + k])
+                self._pos += k
+                if progress is not None:
+                    progress(len(out))
+            self.emitted += n
         return np.array(out, dtype=np.int64)
 
     @property
     def point(self) -> np.ndarray:
         """The attractor point of the last emitted posture (or of the start, before any)."""
-        if self._pos == 0:
-            return np.array(self._base, dtype=float)
-        return self._points[self._pos - 1].copy()
+        with self._lock:
+            return self._point()
 
     # -- live cues ----------------------------------------------------------------------------------
     def perturb(self, eps: Perturbation) -> None:
         """Re-seed the trajectory at the current point displaced by ``eps`` (scalar: first coordinate)."""
-        self._reseed(displaced(self.point, eps).tolist())
+        with self._lock:
+            self._reseed(displaced(self._point(), eps).tolist())
 
     def return_to_original(self) -> None:
         """Restart at x0 itself: the stream then spells the original piece 0, 1, 2, ..."""
-        self.perturbation = 0.0
-        self._restart(self.partition.x0)
+        with self._lock:
+            self.perturbation = 0.0
+            self._restart(self.partition.x0)
 
     def set_system(self, name: str, params: Mapping[str, float] | None = None) -> None:
         """Re-partition the same number of keyframes on another system and restart from its x0 + perturbation."""
         old = self.partition.sampling
         sampling = Sampling(get_system(name), params or {}, old.h, old.transient, old.skip)
-        self.partition = AttractorPartition(self.partition.n, sampling)
-        self._restart(displaced(self.partition.x0, self.perturbation))
+        partition = AttractorPartition(self.partition.n, sampling)
+        start = displaced(partition.x0, self.perturbation)
+        with self._lock:
+            self.partition = partition
+            self._restart(start)
 
     # -- many at once -------------------------------------------------------------------------------
     def ensemble(self, perturbations: Sequence[Perturbation], n: int, progress: Progress | None = None) -> np.ndarray:
@@ -98,6 +108,11 @@ class VariationStream(Iterator[int]):
         return np.concatenate(chunks, axis=1) if chunks else np.zeros((len(starts), 0), dtype=np.int64)
 
     # -- internals ----------------------------------------------------------------------------------
+    def _point(self) -> np.ndarray:
+        if self._pos == 0:
+            return np.array(self._base, dtype=float)
+        return self._points[self._pos - 1].copy()
+
     def _restart(self, x: Sequence[float] | np.ndarray) -> None:
         self._reseed(self.partition.sampling.start(np.asarray(x, dtype=float)))
 
