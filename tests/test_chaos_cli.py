@@ -52,6 +52,14 @@ def test_default_variation_of_key_postures(tmp_path, cmu_motion):
         assert angle_between(played.rotations[beat * steps], cmu_motion.rotations[source_frame]).max() < 1e-5
 
 
+def test_default_amount_on_a_long_piece_stops_at_double_precision(tmp_path, capsys):
+    out = tmp_path / "v.json"
+    assert main(["vary", SALSA, "--keyframes", "all", "--out", str(out)]) == 0  # N/4 = 525 > ~340 trackable
+    record = load_record(out)
+    assert record["parameters"]["faithful_for"] == 2101 / 4 and record["parameters"]["perturbation"] == 1e-13
+    assert "follows the original for 327 keyframes" in capsys.readouterr().out
+
+
 def test_keyframed_piece_uses_every_posture_by_default(tmp_path):
     out = tmp_path / "v.json"
     assert main(["vary", str(PORT_DE_BRAS), "--length", "48", "--out", str(out), "--bvh", str(tmp_path / "v.bvh")]) == 0

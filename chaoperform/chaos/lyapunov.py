@@ -89,18 +89,21 @@ def estimate_perturbation(partition: AttractorPartition, keyframes: float) -> fl
     return cell_scale(partition) * math.exp(-transient_growth - lam * keyframes * sampling.stride * sampling.h)
 
 
-def faithful_for(partition: AttractorPartition, keyframes: float, rounds: int = 16) -> float:
+def faithful_for(partition: AttractorPartition, keyframes: float, rounds: int = 16, at_most: bool = False) -> float:
     """The perturbation eps (first coordinate) whose variation follows the original for about ``keyframes``.
 
     Starts from ``estimate_perturbation`` and refines it by bisection on ln eps against the measured
     first divergence, which fixes the formula's error for few, large cells and large eps. The first
-    divergence is a step function of eps, so "about K" is the nearest step that exists.
+    divergence is a step function of eps, so "about K" is the nearest step that exists. K beyond what
+    double precision can track is an InputError, or with ``at_most`` the smallest usable eps.
     """
     if not keyframes > 0:
         raise InputError("--faithful-for", None, f"K must be > 0 keyframes, got {keyframes}")
     k = max(1, round(keyframes))
     floor = SMALLEST_EPS * max(1.0, abs(partition.x0[0]))
     reach = first_divergence(partition, floor, k)
+    if reach < k and at_most:
+        return floor
     if reach < k:
         raise InputError("--faithful-for", None, f"{keyframes:g} keyframes is beyond double precision for "
                          f"{partition.sampling.system.name} (λ = {largest_lyapunov(partition.sampling):.3f}): "

@@ -7,7 +7,8 @@ while and then wander off, keeping coherent phrases of it; --perturb 0 plays the
 
 Say how long the variation should follow the original with --faithful-for K (keyframes), or give the
 displacement itself with --perturb EPS (first coordinate of x0) or --perturb a,b,c (all coordinates).
-Without either, the variation follows the original for about a quarter of its keyframes.
+Without either, the variation follows the original for about a quarter of its keyframes (or as long
+as double precision allows: about 340 keyframes on Lorenz).
 
 Examples:
   chaoperform vary data/cmu_salsa/60_02_scaled.bvh --out salsa.json --bvh salsa_variation.bvh
@@ -111,8 +112,9 @@ def make_stream(args: argparse.Namespace, partition: AttractorPartition) -> tupl
     if args.perturb is not None:
         perturbation, k = parse_perturbation(args.perturb), None
     else:
-        k = args.faithful_for if args.faithful_for is not None else max(1.0, partition.n / 4)
-        perturbation = faithful_for(partition, k)
+        explicit = args.faithful_for is not None
+        k = args.faithful_for if explicit else max(1.0, partition.n / 4)
+        perturbation = faithful_for(partition, k, at_most=not explicit)
     start = displaced(partition.x0, perturbation)
     parameters = {
         **partition.sampling.to_json(),
