@@ -101,7 +101,9 @@ class ControlTable:
         return raw.to_bytes(register.size, self.byteorder)
 
     def decode(self, register: Register, data: bytes | bytearray) -> int:
-        raw = int.from_bytes(bytes(data[: register.size]), self.byteorder)
+        raw = int.from_bytes(data[: register.size], self.byteorder)
+        if register.encoding == "u":
+            return raw
         if register.encoding == "s" and raw >= 1 << (8 * register.size - 1):
             return raw - (1 << (8 * register.size))
         if register.encoding.startswith("sm:"):

@@ -68,6 +68,10 @@ class DynamixelBus(SdkBus):
         self.clamped = 0                              # goals clamped to those limits
         self._poll = 0
         self._state_start, self._state_len = self.table.span(*STATE[self.protocol])
+        fields = ("Present_Position", "Present_Temperature", "Present_Current" if self.wide else "Present_Load",
+                  "Present_Input_Voltage" if self.wide else "Present_Voltage")
+        self._state_fields = [(self.table[n], self.table[n].address - self._state_start) for n in fields]
+        self._voltage_unit = float(self.table.extra["voltage_unit"])
 
     # -- Bus interface ------------------------------------------------------------------------------------
     def write_goals(self, goals: Mapping[int, int]) -> None:
@@ -260,14 +264,13 @@ class DynamixelBus(SdkBus):
         return rx[4] if self.wide else rx[2]
 
     def _state(self, servo_id: int, block: bytes, now: float) -> ServoState:
-        values = self.table.decode_block(self._state_start, block)
+        position, temperature, load, voltage = (
+            self.table.decode(reg, block[offset: offset + reg.size]) for reg, offset in self._state_fields)
         bits = self.hardware_errors.get(servo_id, 0)
-        load = values["Present_Current" if self.wide else "Present_Load"] * self._model(servo_id).load_per_unit
-        voltage = values["Present_Input_Voltage" if self.wide else "Present_Voltage"]
-        return ServoState(id=servo_id, position=values["Present_Position"],
-                          temperature=float(values["Present_Temperature"]), load=load,
-                          voltage=voltage * float(self.table.extra["voltage_unit"]), hardware_error=bits,
-                          hardware_error_names=tuple(models.error_names(self.table, bits)), time=now)
+        return ServoState(id=servo_id, position=position, temperature=float(temperature),
+                          load=load * self._model(servo_id).load_per_unit, voltage=voltage * self._voltage_unit,
+                          hardware_error=bits,
+                          hardware_error_names=tuple(models.error_names(self.table, bits)) if bits else (), time=now)
 
     def _reboot(self, servo_id: int) -> None:
         what = f"reboot servo {servo_id}"
