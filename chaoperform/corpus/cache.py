@@ -1,8 +1,9 @@
 """On-disk cache of corpus models, so a show starts fast.
 
 Folder: $CHAOPERFORM_CACHE, else ~/.cache/chaoperform. Key: sha256 of the corpus files' bytes, the
-source skeleton (names and parents), the joint map, the discretisation and the keyframe period
-(genre mixing weights are applied at load time and are not part of the key). Each entry is an .npz
+source skeleton (names and parents), the joint map, the discretisation, the keyframe period, the
+source keyframes and the corpus code itself (genre mixing weights are applied at load time and are
+not part of the key). Each entry is an .npz
 (no pickles) followed by its own sha256; a file whose checksum or structure does not match is
 reported on stderr and rebuilt, never used.
 """

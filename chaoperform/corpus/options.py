@@ -95,7 +95,7 @@ def open_model(genres: list[Genre], source: Motion, discretiser: Discretiser, st
     files = [f for g in genres for f in g.files]
     skel = source.skeleton
     key = content_hash(files, {
-        "format": MODEL_FORMAT, "files": files, "genres": [(g.name, len(g.files)) for g in genres],
+        "format": MODEL_FORMAT, "code": code_version(), "files": files, "genres": [(g.name, len(g.files)) for g in genres],
         "skeleton": [list(skel.names), list(skel.parents)], "joint_map": joint_map,
         "discretisation": discretiser.params(), "step_s": round(step_s, 9), "joint_threshold": joint_threshold_deg,
         "anchors": None if keyframes is None else features(source.select(keyframes)).round(6).tolist(),
@@ -108,6 +108,16 @@ def open_model(genres: list[Genre], source: Motion, discretiser: Discretiser, st
     model, cached = cache.load_or_build(key, build, use_cache)
     model.meta["genres"] = [{"name": g.name, "weight": g.weight, "files": len(g.files)} for g in genres]
     return model, cached
+
+
+def code_version() -> str:
+    """sha256 of this package's source: a cached model never outlives the code that built it."""
+    import hashlib
+
+    digest = hashlib.sha256()
+    for path in sorted(Path(__file__).parent.rglob("*.py")):
+        digest.update(path.read_bytes())
+    return digest.hexdigest()
 
 
 def smoother_from_args(args: argparse.Namespace, source: Motion, record: dict) -> tuple[Smoother, dict]:
