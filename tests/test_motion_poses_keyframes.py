@@ -73,11 +73,9 @@ def test_keyframe_choices_on_real_capture(cmu_motion):
 
 
 def test_auto_keyframes_sit_at_slow_moments(cmu_motion):
-    from scipy.ndimage import uniform_filter1d
+    from chaoperform.motion.keyframes import angular_speed, moving_average
 
-    from chaoperform.motion.keyframes import angular_speed
-
-    speed = uniform_filter1d(angular_speed(cmu_motion), 12)  # the 0.1 s smoothing the chooser uses
+    speed = moving_average(angular_speed(cmu_motion), 12)  # the 0.1 s smoothing the chooser uses
     auto = select_keyframes(cmu_motion, "auto")[1:-1]
     assert all(speed[f] <= speed[f - 15:f + 16].min() + 1e-9 for f in auto)  # a local pause, +-0.125 s
     assert np.mean(speed[auto] < np.median(speed)) > 0.75
@@ -91,3 +89,15 @@ def test_interpolate_plays_frames_in_order_with_slerp(cmu_motion):
         assert angle_between(out.rotations[10 * k], cmu_motion.rotations[f]).max() < 1e-6
     mid = slerp(cmu_motion.rotations[0], cmu_motion.rotations[500], 0.5)
     assert angle_between(out.rotations[5], mid).max() < 1e-6
+
+
+def test_moving_average_and_minima_match_scipy():
+    from scipy.ndimage import uniform_filter1d
+    from scipy.signal import argrelmin
+
+    from chaoperform.motion.keyframes import local_minima, moving_average
+
+    x = np.random.default_rng(3).normal(size=500)
+    for width in (1, 4, 7):
+        assert np.allclose(moving_average(x, width), uniform_filter1d(x, width, mode="nearest"))
+    assert np.array_equal(local_minima(x, 5), argrelmin(x, order=5)[0])

@@ -3,8 +3,7 @@
 from __future__ import annotations
 
 import numpy as np
-from scipy.ndimage import uniform_filter1d
-from scipy.signal import argrelmin
+from numpy.lib.stride_tricks import sliding_window_view
 
 from chaoperform.errors import InputError
 from chaoperform.motion.motion import Motion
@@ -22,12 +21,29 @@ def angular_speed(motion: Motion) -> np.ndarray:
     return np.append(step, step[-1])
 
 
+def moving_average(x: np.ndarray, width: int) -> np.ndarray:
+    """Centred moving average over `width` samples, edges padded with the end values."""
+    if width <= 1:
+        return x.copy()
+    left = width // 2
+    padded = np.pad(x, (left, width - 1 - left), mode="edge")
+    return sliding_window_view(padded, width).mean(axis=1)
+
+
+def local_minima(x: np.ndarray, order: int) -> np.ndarray:
+    """Indices strictly below every neighbour within `order` samples on both sides."""
+    padded = np.pad(x, order, mode="constant", constant_values=np.inf)
+    windows = sliding_window_view(padded, 2 * order + 1)
+    others = np.delete(windows, order, axis=1)
+    return np.flatnonzero(np.all(x[:, None] < others, axis=1))
+
+
 def pauses(motion: Motion, min_gap_s: float = AUTO_MIN_GAP_S) -> np.ndarray:
     """Frames where the body pauses: local minima of smoothed angular speed, at least min_gap_s apart."""
-    speed = uniform_filter1d(angular_speed(motion), max(1, round(AUTO_SMOOTH_S / motion.frame_time)))
+    speed = moving_average(angular_speed(motion), max(1, round(AUTO_SMOOTH_S / motion.frame_time)))
     gap = max(1, round(min_gap_s / motion.frame_time))
     chosen: list[int] = [0]
-    for f in sorted(argrelmin(speed, order=max(1, gap // 2))[0], key=lambda i: speed[i]):
+    for f in sorted(local_minima(speed, max(1, gap // 2)), key=lambda i: speed[i]):
         if all(abs(f - c) >= gap for c in chosen):
             chosen.append(int(f))
     last = len(motion) - 1
