@@ -17,6 +17,7 @@ import numpy as np
 import pytest
 from pythonosc.udp_client import SimpleUDPClient
 
+from chaoperform.live.log import read_records
 from tests.conftest import REPO
 
 TEMPO_AFTER, TEMPO_SLOW = 150.0, 40.0
@@ -39,15 +40,7 @@ def wait_for(predicate, timeout: float, what: str):
 
 
 def log_records(path) -> list[dict]:
-    if not path.exists():
-        return []
-    out = []
-    for line in path.read_text().splitlines():
-        try:
-            out.append(json.loads(line))
-        except json.JSONDecodeError:
-            break
-    return out
+    return read_records(path)
 
 
 def event_time(records, event: str):
@@ -155,15 +148,26 @@ def test_every_goal_inside_limits_and_steps_within_speed(performance):
     angles = figure.from_ticks(ticks)
     resolution = 2 * np.pi / 4096
     assert np.all(angles >= figure.lower - resolution) and np.all(angles <= figure.upper + resolution)
-    steps = np.abs(np.diff(angles, axis=0))
-    # within the speed limits over the time between the writes, allowing one control period of jitter
-    # (a write the bus thread sends late is followed by one sent on time), plus one tick of rounding each
+    # Per control tick: match every goal the emulator received to the gated setpoint of its tick (the show
+    # log), in order; then each step between consecutive goals is within max speed x the ticks' time.
+    setpoints = [r for r in performance["log"] if r["type"] == "setpoint"]
+    tick_time = np.array([r["t"] for r in setpoints])
+    logged = figure.to_ticks(np.array([r["angles"] for r in setpoints]))
     period = 0.01
-    allowed = figure.max_speed * (np.maximum(np.diff(times), period) + period)[:, None] + 2 * resolution
+    credit = np.concatenate([[0.0], np.cumsum(np.clip(np.diff(tick_time), period, 2 * period))])
+    matched, j = [], 0
+    for row in ticks[1:]:                       # the first goal is the present position, before the ticks
+        while j < len(logged) and np.abs(logged[j] - row).max() > 1:
+            j += 1
+        assert j < len(logged), "a goal reached the bus that is not a gated setpoint of the show"
+        matched.append(j)
+        j += 1
+    matched = np.array(matched)
+    steps = np.abs(np.diff(angles[1:], axis=0))
+    allowed = figure.max_speed * np.diff(credit[matched])[:, None] + 3 * resolution
     assert np.all(steps <= allowed)
-    per_tick = figure.max_speed * period + 2 * resolution
-    assert np.mean(np.all(steps <= per_tick, axis=1)) > 0.99
-    assert steps.max() > 0.5 * (figure.max_speed * 0.01).min(), "the figure hardly moved"
+    assert np.mean(np.diff(matched) == 1) > 0.97, "most ticks reach the bus"
+    assert steps.max() > 0.5 * (figure.max_speed * period).min(), "the figure hardly moved"
 
 
 def test_tempo_cue_speeds_up_motion(performance):

@@ -56,6 +56,8 @@ class PieceDriver:
             self._started(self.current, t)
 
     def sample(self, t: float) -> np.ndarray:
+        if self.lookahead.error is not None:
+            raise RuntimeError(f"keyframe producer failed: {self.lookahead.error}") from self.lookahead.error
         planner = self.planner
         while len(planner.queue) < QUEUED:
             keyframe = self.lookahead.pop()

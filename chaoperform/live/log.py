@@ -120,3 +120,18 @@ def read_log(path: str | Path) -> tuple[dict[str, Any], Iterator[dict[str, Any]]
                     raise InputError(path, f"line {number}: t", "must be the time in seconds")
             yield item
     return header, body()
+
+
+def read_records(path: str | Path) -> list[dict[str, Any]]:
+    """Every complete record so far of a log that may still be being written (for monitoring and tests)."""
+    try:
+        text = Path(path).read_text(encoding="utf-8")
+    except FileNotFoundError:
+        return []
+    out = []
+    for line in text.splitlines():
+        try:
+            out.append(json.loads(line))
+        except json.JSONDecodeError:
+            break
+    return out

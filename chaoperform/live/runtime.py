@@ -36,7 +36,8 @@ from chaoperform.live.monitor import Monitor
 
 SETTLE_TOLERANCE = 0.05     # rad: the servos count as at the safe pose within this
 SETTLE_TIMEOUT_S = 2.0
-STOP_TIMEOUT_S = 30.0       # the whole stop sequence is bounded: after this the process exits regardless
+STOP_TIMEOUT_S = 30.0
+RELEASE_TIMEOUT_S = 1.0     # torque-off commands are awaited this long       # the whole stop sequence is bounded: after this the process exits regardless
 MIN_RAMP_S = 0.3
 PEAK_RATIO = 1.875          # a minimum-jerk move peaks at 1.875 x its mean speed
 FINAL_SOURCES = ("signal", "fault", "monitor", "duration", "end of replay")   # stops no rearm undoes
@@ -171,6 +172,8 @@ class Runtime:
         self._stop_requested_at = 0.0
         self._derate = 1.0
         self._pending: threading.Event | None = None
+        self._arming = False
+        self._stop_note = ""
         self._stopped_at = 0.0
         self._stale_seen = 0
         self._states_seen = 0.0
@@ -184,7 +187,7 @@ class Runtime:
         self.worker.start()
         previous = self._install_signals()
         try:
-            self._arm(present, 0.0)
+            self._arm(present, 0.0).wait(2.0)
             self._soft_start(first, 0.0)
             rt = make_realtime(self.s.realtime)
             self.realtime_note = rt.note
@@ -217,7 +220,7 @@ class Runtime:
         self._watch(t)
         if self.board.stop_requested and self.phase in ("soft_start", "run"):
             self._begin_brake(t)
-        if self.phase in ("stopped", "rearming"):
+        if self.phase in ("releasing", "stopped", "rearming"):
             self._idle_phase(t)
             return
         if self.phase in ("braking", "safe_pose", "settle") and time.perf_counter() - self._stop_wall > STOP_TIMEOUT_S:
@@ -291,22 +294,34 @@ class Runtime:
         self._enter("braking", t)
 
     def _finish_stop(self, t: float, note: str = "") -> None:
-        if self.torque_off_ids and not isinstance(self.worker.fault, PortLost):
-            self.worker.command("torque_off", self.torque_off_ids).wait(1.0)
+        """Safe pose reached: release the servos declared torque_off (after the last goal, in bus order)."""
+        release = self.torque_off_ids and not isinstance(self.worker.fault, PortLost)
+        self._pending = self.worker.command("torque_off", self.torque_off_ids) if release else None
         self.worker.resting = True
-        self._enter("stopped", t)
-        self._stopped_at = t
-        self._event("safe_state", hold=[i for i in self.ids if i not in self.torque_off_ids],
-                    torque_off=self.torque_off_ids, note=note)
+        self._stop_note = note
+        self._enter("releasing", t)
 
     def _idle_phase(self, t: float) -> None:
-        if self.phase == "rearming":
-            if self._pending is not None and self._pending.is_set():
+        """The phases without setpoints; bus commands are awaited without blocking the loop."""
+        done = self._pending is None or self._pending.is_set()
+        if self.phase == "releasing":
+            if done or t - self._phase_t0 > RELEASE_TIMEOUT_S:
                 self._pending = None
-                self._arm(self._present_from_states(), t)
+                self._enter("stopped", t)
+                self._stopped_at = t
+                self._event("safe_state", hold=[i for i in self.ids if i not in self.torque_off_ids],
+                            torque_off=self.torque_off_ids, note=self._stop_note)
+        elif self.phase == "rearming":
+            if not done:
+                return
+            if not self._arming:            # the read is in: goals := present, then torque on
+                self._pending = self._arm(self._present_from_states(), t)
+                self._arming = True
+            else:
+                self._arming = False
+                self._pending = None
                 self._soft_start(np.asarray(self.driver.first_pose(), dtype=float), t)
-            return
-        if self.stop_final or t - self._stopped_at >= self.s.rearm_window:
+        elif self.stop_final or t - self._stopped_at >= self.s.rearm_window:
             self.phase = "done"
 
     def _rearm(self, t: float) -> str | None:
@@ -327,6 +342,8 @@ class Runtime:
             self.cues_seen += 1
             if cue.name == "stop":
                 note = None if cue is self.board.stop_cue else "already stopping"
+                if self.phase == "stopped" and cue is not self.board.stop_cue:
+                    self.stop_final, note = True, "exit now (no re-arm)"
             elif cue.name == "rearm":
                 note = self._rearm(t)
             elif self.phase != "run":
@@ -385,11 +402,11 @@ class Runtime:
         present = self._present_from_states()
         return bool(np.all(np.abs(present - self.safe_pose) <= SETTLE_TOLERANCE))
 
-    def _arm(self, present: np.ndarray, t: float) -> None:
+    def _arm(self, present: np.ndarray, t: float) -> threading.Event:
         """Goals := present positions (through the gate), then torque on: nothing moves when torque comes."""
         self.worker.command("goals", self.gate.reset(present, t))
-        self.worker.command("torque_on", list(self.ids)).wait(2.0)
         self._event("torque_on", ids=list(self.ids))
+        return self.worker.command("torque_on", list(self.ids))
 
     def _event(self, event: str, **fields) -> None:
         self.log.record("event", self.t, event=event, **fields)
