@@ -7,6 +7,8 @@ import math
 
 import numpy as np
 import pytest
+from hypothesis import given, settings
+from hypothesis import strategies as st
 from scipy.spatial.transform import Rotation
 
 from chaoperform.corpus import cache
@@ -242,3 +244,31 @@ def test_model_arrays_are_validated(salsa):
         CorpusModel.from_arrays(arrays)
     assert json.loads(str(model.to_arrays()["meta"]))["corpus_nll"] > 0
     assert cache.cache_dir().name
+
+
+@settings(deadline=None, max_examples=40)
+@given(st.lists(st.integers(0, 7), min_size=2, max_size=200), st.integers(1, 4),
+       st.lists(st.floats(0.0, 1.0), min_size=2, max_size=2).filter(lambda w: sum(w) > 0))
+def test_any_label_sequence_gives_distributions_and_nonnegative_weights(labels, step, mix):
+    labels = np.array(labels)
+    half = len(labels) // 2
+    g = count_graph(labels, 8, [(0, half), (half, len(labels))], [step, step], [0, 1],
+                    [Genre("a", [], mix[0]), Genre("b", [], mix[1])])
+    out = np.zeros(8)
+    np.add.at(out, g.u, g.probability)
+    assert np.all((np.abs(out - 1.0) < 1e-9) | (out == 0.0))
+    assert all(d["nll"] >= 0.0 for _, _, d in g.graph.edges(data=True))
+    assert g.counts.sum() + g.holds.sum() == sum(max(0, n - step) for n in (half, len(labels) - half))
+
+
+@settings(deadline=None, max_examples=40)
+@given(st.lists(st.floats(-1, 1), min_size=24, max_size=24).filter(lambda v: min(np.linalg.norm(np.reshape(v, (2, 3, 4)), axis=-1).ravel()) > 0.1))
+def test_distance_is_a_symmetric_sign_blind_metric_on_random_postures(values):
+    q = np.reshape(values, (2, 3, 4))
+    q = q / np.linalg.norm(q, axis=-1, keepdims=True)
+    w = np.array([0.5, 0.3, 0.2])
+    a, b = q
+    assert distance(a, a, w) < 1e-6
+    assert distance(a, b, w) == pytest.approx(distance(b, a, w))
+    assert distance(a, b * np.array([[-1], [1], [-1]]), w) == pytest.approx(distance(a, b, w))
+    assert distance(a, b, w) <= np.pi + 1e-9

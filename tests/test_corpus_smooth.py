@@ -270,3 +270,18 @@ def test_vary_with_a_corpus_and_analyze_reports_smoothing(work, capsys):
     capsys.readouterr()
     assert main(["analyze", str(work / "plain.json"), "--json"]) == 0
     assert "corpus-legal before" not in json.loads(capsys.readouterr().out)["metrics"]
+
+
+def test_keyframed_piece_with_exact_symbols_and_with_a_capture_corpus(work):
+    from tests.conftest import PORT_DE_BRAS
+
+    vary(PORT_DE_BRAS, work / "pdb.json", "--length", "40")
+    own = smooth(work / "pdb.json", work / "pdb_exact.json", [PORT_DE_BRAS], "--discretise", "exact")
+    check_smoothed(own, [PORT_DE_BRAS])
+    assert own["smoothing"]["discretisation"]["states"] == 12
+    # the piece never returns from its last posture, so those transitions cannot be bridged within it
+    stuck = [t for t in own["smoothing"]["transitions"] if not t["resolved"]]
+    assert stuck and all(t["from"] == 11 or "no corpus path" in t["unresolved"] for t in stuck)
+    salsa = smooth(work / "pdb.json", work / "pdb_salsa.json", [CMU_FOLLOW, CMU_LEAD])
+    check_smoothed(salsa, [CMU_FOLLOW, CMU_LEAD])
+    assert salsa["smoothing"]["metrics"]["legal_after"] > own["smoothing"]["metrics"]["legal_after"]
