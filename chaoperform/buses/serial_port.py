@@ -62,6 +62,7 @@ class CheckedPort:
     def __init__(self, port_name: str, timeout_ms: float = DEFAULT_TIMEOUT_MS) -> None:
         super().__init__(port_name)
         self.timeout_ms = timeout_ms
+        self._rx = bytearray()
         self.latency_timer_ms: int | None = None
 
     def setupPort(self, cflag_baud: int) -> bool:  # noqa: N802 (SDK names)
@@ -81,6 +82,7 @@ class CheckedPort:
             pass  # ptys and CDC-ACM adapters have no ASYNC_LOW_LATENCY
         self.latency_timer_ms = check_latency_timer(self.port_name)
         self.is_open = True
+        self._rx.clear()
         self.ser.reset_input_buffer()
         self.tx_time_per_byte = (1000.0 / self.baudrate) * 10.0
         return True
@@ -91,20 +93,28 @@ class CheckedPort:
         self.is_open = False
 
     def clearPort(self) -> None:  # noqa: N802
+        self._rx.clear()
         self._guard(self.ser.reset_input_buffer)
 
     def readPort(self, length: int) -> bytes:  # noqa: N802
+        """Up to `length` bytes, waiting in select() until some arrive or the packet deadline passes. Whatever
+        the OS holds is taken in one read and buffered here, so a burst of replies costs one system call."""
         if length <= 0:
             return b""
+        if not self._rx:
+            self._guard(self._fill)
+        chunk = bytes(self._rx[:length])
+        del self._rx[:length]
+        return chunk
 
-        def read() -> bytes:
-            if not self.ser.in_waiting:
-                remaining_ms = self.packet_timeout - self.getTimeSinceStart()
-                if remaining_ms > 0:
-                    select.select([self.ser.fileno()], [], [], remaining_ms / 1000.0)
-            return self.ser.read(length)
-
-        return self._guard(read)
+    def _fill(self) -> None:
+        fd = self.ser.fileno()
+        remaining_ms = self.packet_timeout - self.getTimeSinceStart()
+        if select.select([fd], [], [], max(0.0, remaining_ms) / 1000.0)[0]:
+            data = os.read(fd, 4096)
+            if not data:
+                raise PortLost(f"{self.port_name}: the device reports data but returns none (unplugged?)")
+            self._rx += data
 
     def writePort(self, packet: list[int] | bytes) -> int:  # noqa: N802
         return self._guard(lambda: self.ser.write(bytes(packet)))
