@@ -5,6 +5,7 @@ from __future__ import annotations
 import json
 import threading
 import time
+from dataclasses import replace
 
 import numpy as np
 import pytest
@@ -36,13 +37,17 @@ def demo():
     return load_show(REPO / "shows" / "demo.toml")
 
 
-def perform(figure, demo, tmp_path, settings: Settings, operator=None):
-    """Run the demo piece on a dry-run record bus; `operator(runtime, board)` runs beside the loop."""
-    piece = PieceSource(demo.pieces["port_de_bras"], demo.variation, figure)
-    lookahead = Lookahead({"port_de_bras": piece}, "port_de_bras", 6)
+def perform(figure, demo, tmp_path, settings: Settings, operator=None, backend: str = "record"):
+    """Run the demo piece (twice, as pieces "port_de_bras" and "encore") on a dry-run record bus or the
+    simulated figure; `operator(runtime, board)` runs beside the loop."""
+    spec = demo.pieces["port_de_bras"]
+    pieces = {"port_de_bras": PieceSource(spec, demo.variation, figure),
+              "encore": PieceSource(replace(spec, name="encore"), demo.variation, figure)}
+    lookahead = Lookahead(pieces, "port_de_bras", 6)
     lookahead.start()
     board = CueBoard()
-    bus = open_bus("record", figure, path=str(tmp_path / "bus.jsonl"))
+    bus = (open_bus("record", figure, path=str(tmp_path / "bus.jsonl")) if backend == "record"
+           else open_bus("sim", figure))
     log = ShowLog(tmp_path / "show.jsonl", {"figure": figure.name, "servos": list(figure.names),
                                             "rate_hz": settings.rate_hz})
     gate = SafetyGate(figure, rate_hz=settings.rate_hz)
@@ -61,7 +66,8 @@ def perform(figure, demo, tmp_path, settings: Settings, operator=None):
         bus.close()
     if helper is not None:
         helper.join(5)
-    bus_log = [json.loads(line) for line in (tmp_path / "bus.jsonl").read_text().splitlines()]
+    bus_file = tmp_path / "bus.jsonl"
+    bus_log = [json.loads(line) for line in bus_file.read_text().splitlines()] if bus_file.exists() else []
     header, records = read_log(tmp_path / "show.jsonl")
     return runtime, summary, bus_log, list(records)
 
@@ -131,21 +137,40 @@ def test_cues_reach_planner_and_stream(figure, demo, tmp_path):
         board.post(Cue("piece", "nowhere", "test"))
         board.post(Cue("original", None, "test"))
         time.sleep(2.0)
+        board.post(Cue("piece", "encore", "test"))
+        board.post(Cue("perturb", 0.5, "test"))
+        time.sleep(1.5)
         board.post(Cue("freeze", None, "test"))
         time.sleep(0.6)
         board.request_stop(Cue("stop", source="test"))
 
     runtime, summary, _, records = perform(figure, demo, tmp_path, Settings(safe_pose_speed=0.6, soft_start_speed=0.6, realtime=False), operator)
-    cues = {r["cue"]: r for r in records if r["type"] == "cue"}
+    cues = {r["cue"]: r for r in records if r["type"] == "cue" and r["value"] != "encore"}
     assert cues["tempo"]["accepted"] and cues["system"]["accepted"] and cues["original"]["accepted"]
     assert not cues["piece"]["accepted"] and "no piece" in cues["piece"]["note"]
     assert runtime.driver.planner.tempo == 120.0 and runtime.driver.system == "rossler"
     played = [r["index"] for r in records if r["type"] == "keyframe" and r["generation"] >= 2 and r["cell"] is not None]
     assert played[:2] == [0, 1]
+    encore = next(r for r in records if r["type"] == "cue" and r["value"] == "encore")
+    assert cues["perturb"]["accepted"] and encore["accepted"]
+    switched = [r for r in records if r["type"] == "keyframe" and r["piece"] == "encore"]
+    assert switched and switched[0]["t"] > cues["original"]["t"]
     freeze_t = cues["freeze"]["t"]
     run = [(r["t"], r["angles"]) for r in records if r["type"] == "setpoint" and r["phase"] == "run"]
     still = np.array([a for t, a in run if t > freeze_t + 0.4])
     assert len(still) > 5 and np.abs(still - still[0]).max() < 1e-9
+
+
+def test_monitor_derates_the_tempo(figure, demo, tmp_path):
+    """On the simulated figure (servos at 25 °C) with a show's stricter thresholds, the monitor derates."""
+    settings = Settings(duration=1.0, safe_pose_speed=0.6, realtime=False,
+                        thresholds={"temperature_warn": 20.0, "temperature_slow": 24.0})
+    runtime, summary, _, records = perform(figure, demo, tmp_path, settings, backend="sim")
+    levels = [r["level"] for r in records if r.get("event") == "monitor"]
+    assert "slow" in levels and "stop" not in levels
+    assert runtime.driver.factor == 0.5
+    assert runtime.driver.planner.tempo == demo.tempo.value * 0.5
+    assert summary.stop_reason == "duration"
 
 
 def test_monitor_levels(figure):

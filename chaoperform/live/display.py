@@ -17,6 +17,7 @@ from rich.text import Text
 from chaoperform.live.runtime import Runtime, Summary
 
 LATENESS_WINDOW = 1000      # ticks the live view summarises (cheap enough for a 4 Hz refresh)
+SERVO_COLUMN_WIDTH = 34     # characters per servo in the status grid
 
 
 class LiveStatus:
@@ -61,12 +62,13 @@ class LiveStatus:
         r = self.runtime
         names = {int(s.id): s.name for s in r.figure.servos}
         table = Table(box=None, padding=(0, 1), show_header=True, header_style="dim")
-        columns = 4
+        width = self._live.console.width if self._live is not None else 80
+        columns = max(1, width // SERVO_COLUMN_WIDTH)
         for _ in range(columns):
-            table.add_column("servo")
-            table.add_column("°C", justify="right")
-            table.add_column("load", justify="right")
-            table.add_column("err")
+            table.add_column("servo", no_wrap=True, min_width=14)
+            table.add_column("°C", justify="right", no_wrap=True)
+            table.add_column("load", justify="right", no_wrap=True)
+            table.add_column("err", no_wrap=True)
         cells = []
         for sid, state in sorted(r.worker.states.items()):
             temp = "-" if state.temperature is None else f"{state.temperature:.0f}"
