@@ -156,15 +156,46 @@ class Smoother:
             try:
                 if self.options.temperature == 0 or self.options.k == 1:
                     cost, path = nx.bidirectional_dijkstra(self.graph.graph, a, b, weight=weight)
-                    found = [(path, float(cost))] if len(path) <= limit else []
+                    if len(path) > limit:  # the cheapest path is too long: the cheapest short enough
+                        cost, path = self._bounded(a, b, limit - 1, weight)
+                    found = [(path, float(cost))] if path else []
                 else:
-                    for path in islice(nx.shortest_simple_paths(self.graph.graph, a, b, weight=weight), self.options.k):
+                    near = self._within(a, b, limit - 1)
+                    for path in islice(nx.shortest_simple_paths(near, a, b, weight=weight), 4 * self.options.k):
                         if len(path) <= limit:
-                            found.append((path, float(nx.path_weight(self.graph.graph, path, weight))))
-            except nx.NetworkXNoPath:
+                            found.append((path, float(nx.path_weight(near, path, weight))))
+                            if len(found) == self.options.k:
+                                break
+            except (nx.NetworkXNoPath, nx.NodeNotFound):
                 found = []
             self._paths[key] = found
         return self._paths[key]
+
+    def _within(self, a: int, b: int, hops: int) -> nx.DiGraph:
+        """The subgraph of states on some path a -> b of at most ``hops`` edges (k-best search space)."""
+        g = self.graph.graph
+        ahead = nx.single_source_shortest_path_length(g, a, cutoff=hops)
+        behind = nx.single_source_shortest_path_length(g.reverse(copy=False), b, cutoff=hops)
+        return g.subgraph([n for n, d in ahead.items() if n in behind and d + behind[n] <= hops])
+
+    def _bounded(self, a: int, b: int, hops: int, weight: str) -> tuple[float, list[int] | None]:
+        """Cheapest path a -> b of at most ``hops`` edges (Bellman-Ford limited to that many rounds)."""
+        near = self._within(a, b, hops)
+        if b not in near:
+            return float("inf"), None
+        best: dict[int, tuple[float, list[int]]] = {a: (0.0, [a])}
+        done = (float("inf"), None)
+        for _ in range(hops):
+            step: dict[int, tuple[float, list[int]]] = {}
+            for u, (cost, path) in best.items():
+                for v, data in near[u].items():
+                    c = cost + data[weight]
+                    if v not in path and c < step.get(v, (float("inf"),))[0]:
+                        step[v] = (c, path + [v])
+            if b in step and step[b][0] < done[0]:
+                done = step[b]
+            best = step
+        return done
 
     def _path(self, result: Transition) -> None:
         a, b = int(self.states[result.prev]), int(self.states[result.next])

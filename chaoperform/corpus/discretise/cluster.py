@@ -6,7 +6,7 @@ first frame out of reach joins the nearest existing state within the threshold o
 one vectorised check per run, not per frame. Finally every frame is relabelled to its *nearest*
 exemplar (as new postures are matched), which keeps each frame within the threshold of its state.
 
-auto mode (default): the finest radius of AUTO_LADDER whose posture graph puts 90 % of the postures
+auto mode (default): a fine radius of AUTO_LADDER (bisected) whose posture graph puts 90 % of the postures
 to be bridged (the source's keyframes; without a source, the corpus frames) in one strongly
 connected component, so that almost any of them can reach any other, as motion graphs require
 (Kovar et al. 2002); the model builder bisects the ladder (``ladder()``), coarser radii connecting more.
