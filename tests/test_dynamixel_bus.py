@@ -161,14 +161,19 @@ def test_eeprom_is_locked_while_torque_is_on(rig):
 def test_configure_sets_startup_registers_and_limits_clamp_goals(rig):
     emu, bus = rig
     emu.servos[3].set("Status_Return_Level", 1)               # writes would get no reply
+    emu.servos[2].set("Temperature_Limit", 99)                # looser than the XL430's factory 72 degC
+    emu.servos[2].set("Present_Input_Voltage", 150)           # 15 V on a 6.0-14.0 V servo
     bus.set_torque([1], True)
     changes = bus.configure(IDS, limits={1: (1000, 3000)}, profile=(80, 20))
     assert "servo 1: torque off for EEPROM writes" in changes
     assert "servo 3: Status_Return_Level 1 -> 2" in changes
+    assert "servo 2: Temperature_Limit 99 -> 72" in changes and emu.servos[2].get("Temperature_Limit") == 72
+    assert "servo 2: WARNING supply 15.0 V outside 6.0-14.0 V (check the power supply)" in changes
     for servo in emu.servos.values():
         assert servo.get("Return_Delay_Time") == 0 and servo.get("Profile_Velocity") == 80
         assert servo.get("Shutdown") & 52 == 52 and servo.get("Operating_Mode") == 3
     assert (emu.servos[1].get("Min_Position_Limit"), emu.servos[1].get("Max_Position_Limit")) == (1000, 3000)
+    emu.servos[2].set("Present_Input_Voltage", 120)
     assert bus.configure(IDS, limits={1: (1000, 3000)}, profile=(80, 20)) == []   # idempotent
     bus.set_torque(IDS, True)
     bus.write_goals({1: 3500, 2: 2100})

@@ -35,6 +35,9 @@ SDK_BAUDS = (9600, 19200, 38400, 57600, 115200, 230400, 460800, 500000, 576000, 
              2000000, 2500000, 3000000, 3500000, 4000000)
 STATE = {2.0: ("Present_Current", "Present_Temperature"), 1.0: ("Present_Position", "Present_Temperature")}
 SHUTDOWN_DEFAULT = {2.0: ("overheat", "electrical shock", "overload"), 1.0: ("overheat", "overload")}
+# EEPROM limits configure() keeps at or below the model's factory value.
+PROTECTION_CAPS = {2.0: ("Temperature_Limit", "Max_Voltage_Limit", "PWM_Limit", "Current_Limit", "Velocity_Limit"),
+                   1.0: ("Temperature_Limit", "Max_Voltage_Limit", "Max_Torque")}
 
 
 class DynamixelPort(CheckedPort, dxl.PortHandler):
@@ -108,8 +111,10 @@ class DynamixelBus(SdkBus):
         """Startup configuration; returns what was changed. EEPROM changes switch the torque off first.
 
         Return Delay Time 0, Status Return Level 2, Shutdown mask (overheat, overload, electrical shock),
-        position mode (2.0), position limits = `limits[id]` (ticks) where given, else read and kept;
-        `profile` = (velocity, acceleration) as in set_profile()."""
+        position mode (2.0), protection limits (temperature, voltage, PWM/current/velocity or torque) no looser
+        than the model's factory values, a warning if the supply voltage is outside them, position limits =
+        `limits[id]` (ticks) where given, else read and kept; `profile` = (velocity, acceleration) as in
+        set_profile()."""
         return self._call(self._configure, list(ids), dict(limits or {}), profile)
 
     # -- owner-thread side --------------------------------------------------------------------------------
@@ -311,6 +316,7 @@ class DynamixelBus(SdkBus):
             self._set_if(servo_id, "Shutdown", self._read(servo_id, "Shutdown") | shutdown, changes)
             if self.wide:
                 self._set_if(servo_id, "Operating_Mode", 3, changes)
+            self._cap_protection_limits(servo_id, changes)
             if servo_id in limits:
                 low, high = sorted(int(v) for v in limits[servo_id])
                 self._set_if(servo_id, low_name, low, changes)
@@ -324,6 +330,23 @@ class DynamixelBus(SdkBus):
                 else:
                     self._set_if(servo_id, "Moving_Speed", velocity, changes)
         return changes
+
+    def _cap_protection_limits(self, servo_id: int, changes: list[str]) -> None:
+        """EEPROM protection limits no looser than the model's factory values (a servo configured elsewhere
+        may allow 99 °C or 25 V); the present input voltage must lie inside the voltage limits."""
+        spec = self._model(servo_id)
+        for name in PROTECTION_CAPS[self.protocol]:
+            factory = spec.initial.get(name, self.table[name].initial)
+            if self._read(servo_id, name) > factory:
+                self._set_if(servo_id, name, factory, changes)
+        floor = spec.initial.get("Min_Voltage_Limit", self.table["Min_Voltage_Limit"].initial)
+        if self._read(servo_id, "Min_Voltage_Limit") < floor:
+            self._set_if(servo_id, "Min_Voltage_Limit", floor, changes)
+        voltage = self._read(servo_id, "Present_Input_Voltage" if self.wide else "Present_Voltage")
+        low, high = self._read(servo_id, "Min_Voltage_Limit"), self._read(servo_id, "Max_Voltage_Limit")
+        if not low <= voltage <= high:
+            changes.append(f"servo {servo_id}: WARNING supply {voltage * self._voltage_unit:.1f} V outside "
+                           f"{low * self._voltage_unit:.1f}-{high * self._voltage_unit:.1f} V (check the power supply)")
 
     def _ensure_status_return(self, servo_id: int, changes: list[str]) -> None:
         """Status Return Level 2 (replies to writes): written without waiting for a reply, then read back."""
