@@ -303,6 +303,7 @@ class EmulatedBus:
         self._writes: list[dict[str, Any]] = []
         self.host_baud: int | None = None
         self.closed = False
+        self._close_requested = False
 
     # -- lifecycle ------------------------------------------------------------------------------------
     def start(self) -> "EmulatedBus":
@@ -431,8 +432,6 @@ class EmulatedBus:
         self._record({"event": "shutdown", "id": servo.id, "errors": errors})
 
     # -- serving --------------------------------------------------------------------------------------
-    _close_requested = False
-
     def _serve(self) -> None:
         buffer = bytearray()
         while not self._stop.is_set():
