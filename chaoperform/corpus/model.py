@@ -103,20 +103,26 @@ def build_model(corpus: Corpus, discretiser: Discretiser, step_s: float,
     ladder = discretiser.ladder() if hasattr(discretiser, "ladder") else [discretiser]
     fits: dict[int, tuple] = {}
 
+    def graph_of(symbols) -> tuple:
+        graph = count_graph(symbols.labels, len(symbols.exemplars), bounds, steps, corpus.file_genres, corpus.genres)
+        members = symbols.labels if anchors is None else nearest(anchors, symbols.centers, weights)[0]
+        return symbols, graph, connected_fraction(graph, members)
+
     def fit(i: int) -> tuple:
         if i not in fits:
-            symbols = ladder[i].fit(feats, weights, skel)
-            graph = count_graph(symbols.labels, len(symbols.exemplars), bounds, steps, corpus.file_genres, corpus.genres)
-            members = symbols.labels if anchors is None else nearest(anchors, symbols.centers, weights)[0]
-            fits[i] = symbols, graph, connected_fraction(graph, members)
+            fits[i] = graph_of(ladder[i].fit(feats, weights, skel, relabel=False))
         return fits[i]
 
-    lo, hi = 0, len(ladder) - 1  # bisect for the finest radius connected enough (coarser connects more)
-    while lo < hi:
-        mid = (lo + hi) // 2
-        lo, hi = (lo, mid) if fit(mid)[2] >= AUTO_CONNECTED else (mid + 1, hi)
-    chosen = lo
-    symbols, graph, connected = fit(chosen)
+    chosen = 0
+    if len(ladder) > 1:  # bisect for a fine radius connected enough (coarser radii connect more)
+        lo, hi = 0, len(ladder) - 1
+        while lo < hi:
+            mid = (lo + hi) // 2
+            lo, hi = (lo, mid) if fit(mid)[2] >= AUTO_CONNECTED else (mid + 1, hi)
+        chosen = lo
+        symbols, graph, connected = graph_of(ladder[chosen].relabel(feats, weights, fit(chosen)[0]))
+    else:
+        symbols, graph, connected = graph_of(discretiser.fit(feats, weights, skel))
     file_of, frame_of = frames_of(corpus)
     ex = symbols.exemplars
     rot = np.zeros((len(ex),) + feats.shape[1:])

@@ -56,13 +56,20 @@ class Cluster:
     def params(self) -> dict:
         return {"kind": self.kind, "threshold_deg": "auto" if self.auto else self.threshold_deg, "k": self.k}
 
-    def fit(self, feats: np.ndarray, weights: np.ndarray, skeleton: Skeleton) -> Symbols:
+    def fit(self, feats: np.ndarray, weights: np.ndarray, skeleton: Skeleton, relabel: bool = True) -> Symbols:
+        """``relabel=False`` keeps the leader assignment (a cheaper first look, as the auto search uses)."""
         if self.k is not None:
             exemplars, labels = k_center(feats, weights, self.k)
         else:
             exemplars, labels = leader(feats, weights, math.radians(self.threshold_deg))
-            labels, _ = nearest(feats, feats[exemplars], weights, hint=labels)
+            if relabel:
+                labels, _ = nearest(feats, feats[exemplars], weights, hint=labels)
         return Symbols(labels, exemplars, feats[exemplars], [f"s{i}" for i in range(len(exemplars))])
+
+    def relabel(self, feats: np.ndarray, weights: np.ndarray, symbols: Symbols) -> Symbols:
+        """Each frame to its nearest exemplar."""
+        labels, _ = nearest(feats, symbols.centers, weights, hint=symbols.labels)
+        return Symbols(labels, symbols.exemplars, symbols.centers, symbols.names)
 
 
 def leader(feats: np.ndarray, weights: np.ndarray, threshold: float) -> tuple[np.ndarray, np.ndarray]:
