@@ -415,7 +415,7 @@ class Runtime:
         if threading.current_thread() is not threading.main_thread():
             return {}
         previous = {}
-        for sig in (signal.SIGINT, signal.SIGTERM):
+        for sig in (signal.SIGINT, signal.SIGTERM, signal.SIGHUP):   # SIGHUP: the terminal went away
             previous[sig] = signal.signal(sig, lambda s, f: self.board.request_stop(
                 Cue("stop", source=f"signal {signal.Signals(s).name}")))
         return previous

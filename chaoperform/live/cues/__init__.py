@@ -1,0 +1,1 @@
+"""Cue inputs: base.py (Cue, CueBoard, the CueInput protocol), osc.py, midi.py, keyboard.py."""
