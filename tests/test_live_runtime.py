@@ -232,3 +232,24 @@ def test_pacer_skips_missed_deadlines():
     assert stats["p50_us"] < 5_000
     # after the overrun the loop is back on the grid, not catching up in a burst
     assert all(b - a >= 5_000_000 for a, b in zip(starts[7:], starts[8:]))
+
+
+def test_stale_command_hold(figure, tmp_path):
+    """No fresh setpoint within stale_timeout: nothing more is written (the servos hold) and it is reported."""
+    bus = open_bus("record", figure, path=str(tmp_path / "bus.jsonl"))
+    worker = BusWorker(bus, figure, stale_timeout=0.1)
+    gate = SafetyGate(figure)
+    worker.start()
+    time.sleep(0.3)
+    assert worker.stale_events == 0          # nothing expected before the first setpoint
+    worker.submit(gate.filter(figure.safe_pose, 0.01)[0], 1)
+    time.sleep(0.4)
+    assert worker.stale and worker.stale_events == 1 and worker.writes == 1
+    worker.submit(gate.filter(figure.safe_pose, 0.02)[0], 2)
+    time.sleep(0.05)
+    assert not worker.stale and worker.writes == 2
+    worker.resting = True                    # a stopped show expects no setpoints
+    time.sleep(0.3)
+    assert worker.stale_events == 1
+    worker.close()
+    bus.close()

@@ -91,7 +91,11 @@ def performance(tmp_path_factory):
             send("/chaoperform/resume")
             send("/chaoperform/tempo", TEMPO_SLOW)   # slow enough to reach every keyframe within the speed limits
             send("/chaoperform/original")
-            time.sleep(6.0)
+            # bridged back to keyframe 0 (however many corpus postures that takes), then 1, 2: let 2 be reached
+            wait_for(lambda: any(r.get("type") == "keyframe" and r.get("generation", 0) >= 1 and r.get("index") == 2
+                                 and r.get("cell") is not None for r in log_records(show_log)), 20,
+                     "keyframe 2 after the original cue")
+            time.sleep(1.8)
             send("/chaoperform/stop")
             out, _ = proc.communicate(timeout=30)
         finally:
