@@ -2,9 +2,11 @@
 
 from __future__ import annotations
 
+import socket
 import time
 
 import mido
+from pythonosc import osc_message, osc_message_builder
 from pythonosc.udp_client import SimpleUDPClient
 
 from chaoperform.live.cues.base import Cue, CueBoard, make_cue
@@ -45,6 +47,14 @@ def test_osc_over_udp():
         assert not board.stop_requested
         client.send_message("/chaoperform/stop", [])
         assert board.wait_stop(3.0)
+        # /status answers the sender (TouchOSC / QLab feedback)
+        osc.status = lambda: ("run", 12.5, "lead", 3, 90.0, 0)
+        with socket.socket(socket.AF_INET, socket.SOCK_DGRAM) as sock:
+            sock.settimeout(3.0)
+            sock.sendto(osc_message_builder.OscMessageBuilder("/chaoperform/status").build().dgram,
+                        ("127.0.0.1", osc.port))
+            reply = osc_message.OscMessage(sock.recv(1024))
+        assert reply.address == "/chaoperform/status" and reply.params == ["run", 12.5, "lead", 3, 90.0, 0]
     finally:
         osc.close()
     by_name = {c.name: c for c in cues}

@@ -386,6 +386,13 @@ class Runtime:
         if self.stop_tick is not None and self.stop_latency_ticks is None and written.tick >= self.stop_tick:
             self.stop_latency_ticks = (written.sent - self._stop_requested_at) * self.s.rate_hz
 
+    def status_message(self) -> tuple:
+        """(phase, show time, piece, keyframe index or -1, tempo, inserted 0/1) for an OSC /status reply."""
+        d = self.driver.status()
+        index = d.get("keyframe")
+        return (self.phase, round(float(self.t), 3), str(d.get("piece", "")), -1 if index is None else int(index),
+                float(d.get("tempo", 0.0)), int(bool(d.get("inserted"))))
+
     # --- helpers -----------------------------------------------------------------------------------
     def _read_present(self) -> np.ndarray:
         states = self.bus.read_state(self.ids)

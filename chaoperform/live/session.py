@@ -20,6 +20,7 @@ from chaoperform.buses import open_bus
 from chaoperform.buses.base import BusError
 from chaoperform.figure.gate import SafetyGate
 from chaoperform.live.cues.base import CueBoard, CueInput
+from chaoperform.live.cues.osc import OscInput
 from chaoperform.live.display import LiveStatus, print_summary
 from chaoperform.live.log import ShowLog
 from chaoperform.live.runtime import Driver, Runtime, Settings, Summary
@@ -69,6 +70,9 @@ def run_session(session: Session, board: CueBoard, make_driver: Callable[[ShowLo
         gate = SafetyGate(figure, rate_hz=session.settings.rate_hz)
         driver = make_driver(log, gate)
         runtime = Runtime(figure, bus, driver, board, log, session.settings, gate)
+        for cue_input in inputs:
+            if isinstance(cue_input, OscInput):
+                cue_input.status = runtime.status_message
         for cue_input in inputs:
             cue_input.start()
             started.append(cue_input)

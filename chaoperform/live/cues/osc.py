@@ -7,12 +7,14 @@ Addresses, under /chaoperform:
   /system s           switch chaotic system (lorenz, rossler, ...)
   /piece s            switch to another piece of the show
   /hold /freeze /resume /original /stop /rearm   triggers
+  /status             replies to the sender: /chaoperform/status phase t piece keyframe tempo inserted
 A trigger whose first argument is 0 is ignored: that is a TouchOSC button being released.
 """
 
 from __future__ import annotations
 
 import threading
+from collections.abc import Callable
 
 from pythonosc.dispatcher import Dispatcher
 from pythonosc.osc_server import ThreadingOSCUDPServer
@@ -24,8 +26,9 @@ from chaoperform.show import TempoSpec
 PREFIX = "/chaoperform"
 
 
-def osc_dispatcher(board: CueBoard, tempo: TempoSpec) -> Dispatcher:
-    """The address map: each handler only posts a cue."""
+def osc_dispatcher(board: CueBoard, tempo: TempoSpec,
+                   status: Callable[[], tuple | None] | None = None) -> Dispatcher:
+    """The address map: each handler only posts a cue; /status answers with `status()` when given."""
     dispatcher = Dispatcher()
 
     def source(client: tuple) -> str:
@@ -53,6 +56,11 @@ def osc_dispatcher(board: CueBoard, tempo: TempoSpec) -> Dispatcher:
     for name in CUE_VALUES:
         dispatcher.map(f"{PREFIX}/{name}", handler(name), needs_reply_address=True)
     dispatcher.map(f"{PREFIX}/tempo/fader", fader, needs_reply_address=True)
+    def report(address: str, *args: object) -> tuple | None:
+        values = status() if status is not None else None
+        return (f"{PREFIX}/status", *values) if values else None
+
+    dispatcher.map(f"{PREFIX}/status", report)
     return dispatcher
 
 
@@ -60,8 +68,9 @@ class OscInput:
     """A UDP OSC server on (host, port) in its own thread; port 0 picks a free one (see `.port`)."""
 
     def __init__(self, board: CueBoard, tempo: TempoSpec, host: str = "127.0.0.1", port: int = 9000) -> None:
+        self.status: Callable[[], tuple] | None = None      # set once the runtime exists
         try:
-            self.server = ThreadingOSCUDPServer((host, port), osc_dispatcher(board, tempo))
+            self.server = ThreadingOSCUDPServer((host, port), osc_dispatcher(board, tempo, self._status))
         except OSError as err:
             raise InputError("osc.port", None, f"cannot listen on UDP {host}:{port} ({err.strerror}); "
                              "choose another with --osc-port") from None
@@ -70,6 +79,9 @@ class OscInput:
         self.description = f"OSC udp://{self.host}:{self.port}{PREFIX}/..."
         self._thread = threading.Thread(target=self.server.serve_forever, kwargs={"poll_interval": 0.1},
                                         name="osc", daemon=True)
+
+    def _status(self) -> tuple | None:
+        return self.status() if self.status is not None else None
 
     def start(self) -> None:
         self._thread.start()
