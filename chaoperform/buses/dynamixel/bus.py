@@ -13,8 +13,9 @@ decoded here from the control table. On top:
 - hardware errors: the alert bit of every reply (2.0) or the error bits (1.0), and a round-robin READ of
   Hardware Error Status (70) on each read_state(), decoded into names; a servo refusing an instruction
   raises CommandRejected;
-- configure(): Return Delay 0, Status Return Level 2, Shutdown mask, position mode, EEPROM limits checked
-  (and set to the figure's range), profile velocity/acceleration.
+- configure(): Return Delay 0, Status Return Level 2, Shutdown mask, position mode, protection limits no looser
+  than the model's factory values, supply voltage checked, position limits set to the figure's range (goals are
+  clamped to them), profile velocity/acceleration.
 """
 
 from __future__ import annotations
@@ -31,6 +32,7 @@ from chaoperform.buses.dynamixel.protocol import CODES, ERR_ALERT
 from chaoperform.buses.sdk_bus import SETTLE_MS, SdkBus
 from chaoperform.buses.serial_port import DEFAULT_TIMEOUT_MS, CheckedPort
 from chaoperform.errors import InputError
+
 SDK_BAUDS = (9600, 19200, 38400, 57600, 115200, 230400, 460800, 500000, 576000, 921600, 1000000, 1152000,
              2000000, 2500000, 3000000, 3500000, 4000000)
 STATE = {2.0: ("Present_Current", "Present_Temperature"), 1.0: ("Present_Position", "Present_Temperature")}
@@ -119,6 +121,7 @@ class DynamixelBus(SdkBus):
 
     # -- owner-thread side --------------------------------------------------------------------------------
     def _make_packets(self) -> object:
+        """Called once the port is open: a USB adapter's latency timer lengthens the reply timeout."""
         if self._port.latency_timer_ms and self._port.latency_timer_ms > 1:
             self._port.timeout_ms = self.timeout_ms = max(self.timeout_ms, 2.0 * self._port.latency_timer_ms + 4.0)
         return dxl.PacketHandler(self.protocol)
@@ -247,10 +250,12 @@ class DynamixelBus(SdkBus):
         self._poll += 1
         for servo_id, (error, _) in replies.items():
             hardware = self._hardware_bits(error)
-            if self.wide and (hardware or servo_id == polled):
-                self.hardware_errors[servo_id] = self._retry(lambda i=servo_id: self._read_hardware_error(i))
-            elif not self.wide:
+            if not self.wide:                          # 1.0: the error byte holds the fault bits themselves
                 self.hardware_errors[servo_id] = hardware
+            elif servo_id == polled or (hardware and not self.hardware_errors.get(servo_id)):
+                self.hardware_errors[servo_id] = self._read_hardware_error(servo_id)
+            elif not hardware:                         # no alert bit: Hardware Error Status is 0
+                self.hardware_errors[servo_id] = 0
             if error & ~(ERR_ALERT if self.wide else hardware):
                 raise CommandRejected(servo_id, error, models.rejection_text(self.table, error))
         return {i: self._state(i, replies[i][1], now) for i in ids}
