@@ -109,11 +109,11 @@ def test_bus_fault_mid_show_takes_the_stop_path(tmp_path):
             if proc.poll() is None:
                 proc.kill()
                 proc.communicate()
-    assert proc.returncode == 1, out
     records = log_records(log)
-    fault = next(r for r in records if r.get("event") == "bus_fault")
+    # whichever notices first: the monitor (no fresh status from servo 7) or the bus worker (reads time out)
     stop = next(r for r in records if r.get("event") == "stop_requested")
-    assert stop["reason"].startswith("fault") and stop["t"] >= fault["t"]
+    assert stop["reason"].startswith(("fault: BusTimeout", "monitor: no servo status"))
+    assert any(r.get("event") == "bus_fault" for r in records) and proc.returncode == 1, out
     assert any(r.get("event") == "safe_state" for r in records)
     # the emulator saw the figure brought to its safe pose after the fault (sync writes need no reply)
     events = [json.loads(line) for line in record.read_text().splitlines()]

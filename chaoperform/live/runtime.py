@@ -152,6 +152,9 @@ class Runtime:
         self.max_accel = np.asarray(figure.max_accel, dtype=float)
         self.safe_pose = np.asarray(figure.safe_pose, dtype=float)
         self.torque_off_ids = [int(s.id) for s in figure.servos if s.on_stop == "torque_off"]
+        # without fresh servo status the monitor cannot protect: a protective stop after this long
+        self.status_timeout = max(settings.stale_timeout, 5 * settings.state_every / settings.rate_hz)
+        self._phase_wall = 0.0      # wall time the current phase began
         self.phase = "idle"
         self.phase_times: dict[str, float] = {}
         self.tick = 0
@@ -270,6 +273,7 @@ class Runtime:
     def _enter(self, phase: str, t: float, **fields) -> None:
         self.phase = phase
         self._phase_t0 = t
+        self._phase_wall = time.perf_counter()
         self.phase_times.setdefault(phase, round(t, 4))
         self._event(phase, **fields)
 
@@ -360,6 +364,11 @@ class Runtime:
             self.fault = f"{type(w.fault).__name__}: {w.fault}"
             self._event("bus_fault", error=self.fault)
             self.board.request_stop(Cue("stop", source=f"fault: {self.fault}"))
+        if self.phase in ("soft_start", "run"):
+            silent = time.perf_counter() - max(w.states_time, self._phase_wall)
+            if silent > self.status_timeout and not self.board.stop_requested:
+                self._event("monitor", level="stop", reasons=[f"no servo status for {silent:.2f} s"])
+                self.board.request_stop(Cue("stop", source=f"monitor: no servo status for {silent:.2f} s"))
         if w.stale_events != self._stale_seen:
             self._stale_seen = w.stale_events
             self._event("stale_hold", note="no fresh setpoint: servos hold their last goal")
