@@ -134,3 +134,30 @@ def test_calibrate_a_feetech_figure(tmp_path, monkeypatch):
     calibrated = load_figure(path).servos[figure.index("head_pan")]
     assert calibrated.zero_offset == 2100
     assert calibrated.lower == pytest.approx(max(head.lower, -300 * 2 * math.pi / 4096 * head.sign), abs=1e-4)
+
+
+def test_recalibrating_one_servo_widens_its_old_limits_and_keeps_the_others(figure_copy, monkeypatch):
+    earlier = figure_copy.with_name("marionette.calibration.toml")
+    earlier.write_text("[servo.r_el]\nzero_offset = 2048\nlower = -0.1\nupper = 0.1\n"
+                       "[servo.r_knee]\nzero_offset = 2050\n")
+    figure = load_figure(figure_copy)
+    with dynamixel_bus([(s.id, s.model) for s in figure.servos]) as emu:
+        script = Script(monkeypatch)
+        script.line("n")                                              # first run: cancelled at the prompt
+        assert main(["calibrate", str(figure_copy), "--port", emu.port, "--servos", "r_el"]) == 1
+        assert "lower = -0.1" in earlier.read_text()                  # the earlier file is back
+        script.line()
+        result: list[int] = []
+        worker = threading.Thread(target=lambda: result.append(main(
+            ["calibrate", str(figure_copy), "--port", emu.port, "--yes", "--servos", "r_el", "--rate", "200"])))
+        worker.start()
+        wait_reads(emu, 2)
+        emu.move(5, 2048 - 600)
+        wait_reads(emu)
+        script.line()
+        worker.join(timeout=20)
+        assert result == [0]
+    calibrated = load_figure(figure_copy)
+    r_el = calibrated.servos[calibrated.index("r_el")]
+    assert r_el.lower == pytest.approx(-600 * 2 * math.pi / 4096, abs=1e-4) and r_el.upper == 0.0
+    assert calibrated.servos[calibrated.index("r_knee")].zero_offset == 2050

@@ -9,7 +9,9 @@
    each joint a little in its positive direction and reads the sign from that.
 The result, robots/NAME.calibration.toml (zero_offset, sign, lower, upper per servo, plus the raw ticks
 measured), is applied by every command that loads the figure. Limits only ever narrow: the stored range is
-the measured one within the figure's own limits. The file is checked by loading the figure before it is kept.
+the measured one within the figure's own limits (an earlier calibration is set aside while measuring, so a
+new one can widen what an old one narrowed; servos not named by --servos keep their earlier rows). The file
+is checked by loading the figure before it is kept; on any failure the earlier file is put back.
 
 Input comes from stdin, one line per step, so a calibration can also be scripted.
 
@@ -26,6 +28,8 @@ import queue
 import sys
 import threading
 import time
+import tomllib
+import weakref
 from dataclasses import dataclass
 from datetime import datetime, timezone
 from pathlib import Path
@@ -72,14 +76,22 @@ def configure(parser: argparse.ArgumentParser) -> None:
 
 
 class Lines:
-    """stdin lines, read on a thread so the measuring loop can poll for Enter."""
+    """stdin lines, read on a thread so the measuring loop can poll for Enter; one reader per stdin object."""
 
-    def __init__(self) -> None:
+    _readers: "weakref.WeakKeyDictionary[object, Lines]" = weakref.WeakKeyDictionary()
+
+    def __init__(self, stream) -> None:
         self._lines: queue.Queue[str | None] = queue.Queue()
-        threading.Thread(target=self._read, daemon=True).start()
+        threading.Thread(target=self._read, args=(stream,), daemon=True).start()
 
-    def _read(self) -> None:
-        for line in sys.stdin:
+    @classmethod
+    def of_stdin(cls) -> "Lines":
+        if sys.stdin not in cls._readers:
+            cls._readers[sys.stdin] = cls(sys.stdin)
+        return cls._readers[sys.stdin]
+
+    def _read(self, stream) -> None:
+        for line in stream:
             self._lines.put(line)
         self._lines.put(None)
 
@@ -185,70 +197,84 @@ def _toml(figure, port: str, rows: dict[str, dict[str, object]], measures: list[
     return "\n".join(out)
 
 
-def _previous(path: Path) -> tuple[str | None, dict[str, dict[str, object]]]:
-    """The existing calibration file's text and servo rows (kept for servos not recalibrated)."""
-    if not path.exists():
-        return None, {}
-    import tomllib
+def _uncalibrated(name_or_path: str) -> tuple[object, Path, str | None]:
+    """The figure with its own values (limits and signs not narrowed by an earlier calibration), the
+    calibration path and that earlier calibration's text, which is set aside meanwhile."""
+    from chaoperform.figure.definition import figure_path, load_figure
 
-    text = path.read_text()
-    return text, dict(tomllib.loads(text).get("servo", {}))
-
-
-def _save(figure, text: str, previous: str | None) -> Path:
-    """Write the calibration beside the figure, keep it only if the figure still loads with it."""
-    from chaoperform.figure.definition import load_figure
-
-    path = figure.path.with_name(f"{figure.path.stem}.calibration.toml")
-    path.write_text(text)
+    toml = figure_path(name_or_path)
+    path = toml.with_name(f"{toml.stem}.calibration.toml")
+    previous = path.read_text() if path.exists() else None
+    if previous is not None:
+        path.unlink()
     try:
-        load_figure(figure.path)
-    except InputError:
-        if previous is None:
-            path.unlink()
-        else:
-            path.write_text(previous)
+        return load_figure(toml), path, previous
+    except BaseException:
+        _restore(path, previous)
         raise
-    return path
 
 
-def run(args: argparse.Namespace) -> int:
+def _restore(path: Path, previous: str | None) -> None:
+    if previous is None:
+        path.unlink(missing_ok=True)
+    else:
+        path.write_text(previous)
+
+
+def _save(figure, path: Path, text: str) -> None:
+    """Write the calibration beside the figure; InputError if the figure does not load with it."""
     from chaoperform.figure.definition import load_figure
 
-    figure = load_figure(args.figure)
+    path.write_text(text)
+    load_figure(figure.path)
+
+
+def _calibrate(args: argparse.Namespace, figure, kept: dict[str, dict[str, object]]) -> str | None:
+    """Measure on the bus; the calibration file's text, or None when cancelled."""
     names = [n.strip() for n in args.servos.split(",")] if args.servos else list(figure.names)
     for name in names + args.flip:
         if name not in figure.names:
             raise InputError(figure.path, "servo", f"no servo {name!r}; the figure has {', '.join(figure.names)}")
     console = Console(stderr=True)
-    lines = Lines()
+    lines = Lines.of_stdin()
     measures = [Measure(s.name, s.id, -s.sign if s.name in args.flip else s.sign, s.ticks_per_rev)
                 for s in figure.servos if s.name in names]
     ids = [m.id for m in measures]
-    path = figure.path.with_name(f"{figure.path.stem}.calibration.toml")
-    previous, kept = _previous(path)
+    with open_bus(None, figure, args.port, args.baud) as bus:
+        missing = [servo_id for servo_id in ids if not _answers(bus, servo_id)]
+        if missing:
+            raise InputError(figure.path, "servo.id", f"servo id(s) {missing} do not answer on the bus")
+        if not args.yes and lines.wait(f"Torque goes OFF on {len(ids)} servo(s): support the figure. "
+                                       "Continue? [y/N]", console).lower() not in ("y", "yes"):
+            console.print("calibration cancelled")
+            return None
+        bus.set_torque(ids, False)
+        lines.wait("Pose the figure at its zero pose, then press Enter.", console)
+        zero = _positions(bus, ids)
+        for m in measures:
+            m.zero = m.low = m.high = zero[m.id]
+        _measure_ranges(bus, measures, lines, args.rate, console)
+        if args.detect_direction:
+            _detect_directions(bus, measures, lines, console)
     kept = {k: v for k, v in kept.items() if k not in names}
+    return _toml(figure, args.port or figure.bus.port, _rows(figure, measures), measures, kept)
+
+
+def run(args: argparse.Namespace) -> int:
+    figure, path, previous = _uncalibrated(args.figure)
+    kept = dict(tomllib.loads(previous).get("servo", {})) if previous else {}
+    saved = False
     try:
-        with open_bus(None, figure, args.port, args.baud) as bus:
-            missing = [servo_id for servo_id in ids if not _answers(bus, servo_id)]
-            if missing:
-                raise InputError(figure.path, "servo.id", f"servo id(s) {missing} do not answer on the bus")
-            if not args.yes and lines.wait(f"Torque goes OFF on {len(ids)} servo(s): support the figure. "
-                                           "Continue? [y/N]", console).lower() not in ("y", "yes"):
-                console.print("calibration cancelled")
-                return 1
-            bus.set_torque(ids, False)
-            lines.wait("Pose the figure at its zero pose, then press Enter.", console)
-            zero = _positions(bus, ids)
-            for m in measures:
-                m.zero = m.low = m.high = zero[m.id]
-            _measure_ranges(bus, measures, lines, args.rate, console)
-            if args.detect_direction:
-                _detect_directions(bus, measures, lines, console)
+        text = _calibrate(args, figure, kept)
+        if text is None:
+            return 1
+        _save(figure, path, text)
+        saved = True
     except BusError as err:
         print(f"chaoperform calibrate: {type(err).__name__}: {err}", file=sys.stderr)
         return 1
-    port = args.port or figure.bus.port
-    saved = _save(figure, _toml(figure, port, _rows(figure, measures), measures, kept), previous)
-    console.print(f"calibration of {len(measures)} servo(s) written to {saved}")
+    finally:
+        if not saved:
+            _restore(path, previous)
+    Console(stderr=True).print(f"calibration written to {path}")
     return 0
