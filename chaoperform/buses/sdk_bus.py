@@ -84,7 +84,7 @@ class SdkBus(Bus):
     def set_torque(self, ids: Iterable[int], enabled: bool) -> None:
         """Torque on first makes the goal the present position, so no servo jumps to a stale goal."""
         def torque() -> None:
-            for servo_id in ids:
+            for servo_id in map(int, ids):
                 if enabled:
                     self._hold_position(servo_id)
                 self._write_torque(servo_id, enabled)

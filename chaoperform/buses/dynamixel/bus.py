@@ -84,7 +84,7 @@ class DynamixelBus(SdkBus):
         super().write_goals({i: self._clamp(i, v) for i, v in goals.items()})
 
     def read_state(self, ids: Sequence[int]) -> dict[int, ServoState]:
-        return self._call(self._read_state, list(ids))
+        return self._call(self._read_state, [int(i) for i in ids])
 
     def set_profile(self, ids: Iterable[int], velocity: int, acceleration: int) -> None:
         """2.0: Profile Velocity (0.229 rpm) and Profile Acceleration (214.6 rev/min^2), 0 = unlimited.
@@ -117,7 +117,8 @@ class DynamixelBus(SdkBus):
         than the model's factory values, a warning if the supply voltage is outside them, position limits =
         `limits[id]` (ticks) where given, else read and kept; `profile` = (velocity, acceleration) as in
         set_profile()."""
-        return self._call(self._configure, list(ids), dict(limits or {}), profile)
+        return self._call(self._configure, [int(i) for i in ids], {int(i): v for i, v in (limits or {}).items()},
+                          profile)
 
     # -- owner-thread side --------------------------------------------------------------------------------
     def _make_packets(self) -> object:
