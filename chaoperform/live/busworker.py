@@ -27,7 +27,6 @@ class Written:
 
     tick: int
     sent: float
-    wire_s: float
 
 
 class BusWorker:
@@ -156,7 +155,7 @@ class BusWorker:
         self._last_fresh = time.perf_counter()
         self.stale = False
         if self.on_written is not None:
-            self.on_written(Written(tick, sent, self._last_fresh - sent))
+            self.on_written(Written(tick, sent))
 
     def _read(self) -> None:
         states = self.bus.read_state(self.ids)

@@ -54,8 +54,8 @@ class LiveStatus:
             + (f" x{d['derate']:.2f} (derated)" if d.get("derate", 1.0) != 1.0 else "")
             + f"  mode {d.get('mode', '-')}  look-ahead {d.get('lookahead', 0)}")
         gate = Text(f"gate interventions: {dict(r.gate.counts) or 'none'}   monitor: {r.monitor.level} "
-                    f"{'; '.join(r.monitor.reasons[:2])}   bus errors {r.worker.errors}  stale holds "
-                    f"{r.worker.stale_events}" + (f"   FAULT {r.fault}" if r.fault else ""))
+                    f"{'; '.join(r.monitor.reasons[:2])}   bus errors {r.worker.errors}  superseded {r.worker.superseded}  "
+                    f"stale holds {r.worker.stale_events}" + (f"   FAULT {r.fault}" if r.fault else ""))
         return Group(head, where, gate, self._servos(), self._cues(), Text("inputs: " + " | ".join(self.inputs), "dim"))
 
     def _servos(self) -> Table:

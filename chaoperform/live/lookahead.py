@@ -65,8 +65,6 @@ class Lookahead:
         self._last: Keyframe | None = None
         self._cond = threading.Condition()
         self._running = True
-        self.produced = 0
-        self.busy_s = 0.0
         self._thread = threading.Thread(target=self._run, name="lookahead", daemon=True)
 
     # --- consumer side (control loop) --------------------------------------------------------------
@@ -128,13 +126,10 @@ class Lookahead:
                     generation = self.generation
                 for cue in commands:
                     self.results.append((cue, self._apply(cue)))
-                started = time.thread_time()
                 made = self.sources[self.current].produce()
-                self.busy_s += time.thread_time() - started
                 with self._cond:
                     if generation == self.generation:
                         self._buffer.extend(replace(k, generation=generation) for k in made)
-                        self.produced += len(made)
                         if made:
                             self._last = made[-1]
                     self._cond.notify_all()

@@ -46,8 +46,6 @@ class PieceSource:
         self.stream = VariationStream(self.partition, self.perturbation)
         self.smoother = self._smoother(variation.seed) if spec.smoothing != "none" else None
         self.prev: int | None = None
-        self.transitions = 0
-        self.bridged = 0
 
     @property
     def keyframe_period_s(self) -> float:
@@ -70,10 +68,8 @@ class PieceSource:
         index = int(next(self.stream))
         out: list[Keyframe] = []
         if self.prev is not None and self.smoother is not None and index != self.prev:
-            self.transitions += 1
             transition = self.smoother.transition(self.prev, index)
             if transition.postures:
-                self.bridged += 1
                 self.retargeter.reset(self.angles[self.prev])    # continuity from where the figure is
             for posture in transition.postures:
                 out.append(Keyframe(self.retargeter.retarget(posture.rotations), self.name, None,

@@ -167,7 +167,6 @@ class Runtime:
         self.stop_latency_ticks: float | None = None
         self.fault: str | None = None
         self.velocity = np.zeros(len(self.ids))
-        self.readings = 0
         self.keep = deque(maxlen=max(1, int(settings.keep_setpoints_s * settings.rate_hz)))
         self._source = None          # the planner / brake of the current phase
         self._phase_t0 = 0.0
@@ -374,7 +373,6 @@ class Runtime:
             self._event("stale_hold", note="no fresh setpoint: servos hold their last goal")
         if w.states_time != self._states_seen and w.states:
             self._states_seen = w.states_time
-            self.readings += 1
             states = w.states
             self.log.record("reading", t, servos=[
                 {"id": s.id, "position": s.position, "temperature": s.temperature, "load": s.load,
