@@ -178,6 +178,7 @@ class Runtime:
         self._stop_note = ""
         self._stopped_at = 0.0
         self._stale_seen = 0
+        self._superseded_seen = 0
         self._states_seen = 0.0
         self.realtime_note = ""
 
@@ -368,6 +369,10 @@ class Runtime:
             if silent > self.status_timeout and not self.board.stop_requested:
                 self._event("monitor", level="stop", reasons=[f"no servo status for {silent:.2f} s"])
                 self.board.request_stop(Cue("stop", source=f"monitor: no servo status for {silent:.2f} s"))
+        if w.superseded != self._superseded_seen:
+            self._event("superseded", count=w.superseded - self._superseded_seen,
+                        note="the bus thread had not written the previous setpoint yet")
+            self._superseded_seen = w.superseded
         if w.stale_events != self._stale_seen:
             self._stale_seen = w.stale_events
             self._event("stale_hold", note="no fresh setpoint: servos hold their last goal")
