@@ -57,7 +57,8 @@ def test_emulate_prints_its_port_serves_the_figure_and_records(tmp_path):
         proc.send_signal(signal.SIGTERM)
         assert proc.wait(timeout=10) == 0
     events = [json.loads(line) for line in record.read_text().splitlines()]
-    assert sum(e.get("instruction") == "PING" for e in events) == 21
+    pings = [e["id"] for e in events if e.get("instruction") == "PING"]
+    assert sorted(pings) == sorted([*range(1, 22), 20, 21])  # the silent ids (20 dropped, 21 absent) get a second pass
     assert events[0]["event"] == "fault" and events[0]["kind"] == "drop"
 
 

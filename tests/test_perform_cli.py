@@ -122,3 +122,14 @@ def test_bus_fault_mid_show_takes_the_stop_path(tmp_path):
     safe = figure.to_ticks(figure.safe_pose)
     assert max(abs(last[int(s.id)] - int(t)) for s, t in zip(figure.servos, safe)) <= 2
     assert "FAULT" in out or "fault" in out
+
+
+def test_record_backend_wraps_the_figures_own_bus():
+    from pathlib import Path
+
+    from chaoperform.live.session import bus_options
+
+    assert bus_options("record", Path("out/show.jsonl"), "/dev/ttyUSB0", "feetech") == {
+        "path": str(Path("out/show.bus.jsonl")), "inner": "feetech"}
+    assert bus_options("record", Path("out/show.jsonl"), None, "dynamixel")["inner"] is None  # a dry run
+    assert bus_options("sim", Path("out/show.jsonl"), None, "dynamixel") == {}

@@ -25,6 +25,7 @@ T = TypeVar("T")
 # After a failed exchange the line must stay quiet this long (or two timeouts) before the next request, so a
 # reply up to this late is dropped instead of being taken for the next request's (real servos answer within
 # their return delay; USB adapters add up to their latency timer, 16 ms by default).
+SCAN_PASSES = 2
 SETTLE_MS = 50.0
 
 
@@ -66,19 +67,21 @@ class SdkBus(Bus):
         return self._call(self._ping, servo_id, self.timeout_ms, self.retries)
 
     def scan(self, ids: Iterable[int]) -> list[ServoInfo]:
-        """Unicast pings with the short scan timeout and no retries. No settle after a silent id: a late
-        ping reply carries its id, and the next ping's id check skips it."""
+        """Unicast pings with the short scan timeout, no retries and no settle after a silent id (a late ping
+        reply carries its id, and the next ping's id check skips it); the silent ids get a second pass, since a
+        loaded host can miss one short timeout."""
         wanted = sorted(set(ids))
 
         def scan_all() -> list[ServoInfo]:
-            found = []
-            for servo_id in wanted:
-                try:
-                    found.append(self._ping(servo_id, self.scan_timeout_ms, 0))
-                except BusTimeout:
-                    self._dirty = False
-            return found
-        budget = self._owner.call_timeout_s + 2 * len(wanted) * (self.scan_timeout_ms + 5.0) / 1000.0
+            found: dict[int, ServoInfo] = {}
+            for _ in range(SCAN_PASSES):
+                for servo_id in (i for i in wanted if i not in found):
+                    try:
+                        found[servo_id] = self._ping(servo_id, self.scan_timeout_ms, 0)
+                    except BusTimeout:
+                        self._dirty = False
+            return [found[i] for i in sorted(found)]
+        budget = self._owner.call_timeout_s + 2 * SCAN_PASSES * len(wanted) * (self.scan_timeout_ms + 5.0) / 1000.0
         return self._owner.call(scan_all, timeout_s=budget)
 
     def set_torque(self, ids: Iterable[int], enabled: bool) -> None:

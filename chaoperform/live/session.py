@@ -39,10 +39,10 @@ class Session:
     header: dict = field(default_factory=dict)
 
 
-def bus_options(backend: str, log_path: Path, port: str | None) -> dict:
-    """Back-end options: the record back end logs beside the show log (a dry run, or wrapping --port's bus)."""
+def bus_options(backend: str, log_path: Path, port: str | None, figure_bus_kind: str) -> dict:
+    """Back-end options: the record back end logs beside the show log (a dry run, or wrapping the figure's own bus on --port)."""
     if backend == "record":
-        return {"path": str(log_path.with_suffix(".bus.jsonl")), "inner": "dynamixel" if port else None}
+        return {"path": str(log_path.with_suffix(".bus.jsonl")), "inner": figure_bus_kind if port else None}
     return {}
 
 
@@ -52,7 +52,7 @@ def run_session(session: Session, board: CueBoard, make_driver: Callable[[ShowLo
     figure = session.figure
     try:
         bus = open_bus(session.backend, figure, session.port, session.baud,
-                       **bus_options(session.backend, session.log_path, session.port))
+                       **bus_options(session.backend, session.log_path, session.port, figure.bus.kind))
     except BusError as err:
         cleanup()
         print(f"chaoperform: bus error: {type(err).__name__}: {err} (check --port, power and wiring)", file=sys.stderr)
