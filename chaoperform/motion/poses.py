@@ -11,6 +11,7 @@ from __future__ import annotations
 
 import json
 import math
+import re
 from pathlib import Path
 from typing import Any
 
@@ -99,6 +100,15 @@ def read_poses(path: str | Path) -> Motion:
     return Motion(skeleton, roots, hemisphere_align(rotations), float(frame_time), str(path))
 
 
+_NUMBER_LIST = re.compile(r"\[\s*(-?[\d.eE+-]+(?:,\s*-?[\d.eE+-]+)*)\s*\]")
+
+
+def dumps(doc: dict) -> str:
+    """JSON for people: indented, each vector of numbers on one line."""
+    text = json.dumps(doc, indent=1)
+    return _NUMBER_LIST.sub(lambda m: "[" + ", ".join(v.strip() for v in m.group(1).split(",")) + "]", text) + "\n"
+
+
 def write_poses(motion: Motion, path: str | Path, name: str = "") -> None:
     """Write a Motion as .poses.json (every joint's rotation listed)."""
     skel = motion.skeleton
@@ -118,4 +128,4 @@ def write_poses(motion: Motion, path: str | Path, name: str = "") -> None:
             for f in range(len(motion))
         ],
     }
-    Path(path).write_text(json.dumps(doc, indent=1) + "\n")
+    Path(path).write_text(dumps(doc))
