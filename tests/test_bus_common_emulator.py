@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+import gc
 import json
 import os
 import sys
@@ -95,6 +96,38 @@ def test_event_record_is_json_lines_with_decoded_writes(tmp_path):
                       {"id": 1, "register": "Goal_Position", "value": 2100}]
     times = [e["t"] for e in lines]
     assert times == sorted(times) and lines == emu.events
+
+
+
+def _heap_growth(history, record, writes=1500):
+    """Tracked objects the emulator's heap gains while serving `writes` goal writes (after a full collection)."""
+    with dynamixel_bus([(1, "XM430-W350")], record=record, history=history) as emu:
+        port = PortHandler(emu.port)
+        port.openPort()
+        packets = PacketHandler(2.0)
+        assert packets.write1ByteTxRx(port, 1, 64, 1) == (0, 0)
+        gc.collect()
+        before = len(gc.get_objects())
+        for i in range(writes):
+            assert packets.write4ByteTxRx(port, 1, 116, 2000 + i % 100) == (0, 0)
+        gc.collect()
+        growth = len(gc.get_objects()) - before
+        port.closePort()
+    return growth, emu
+
+
+def test_served_emulator_heap_stays_bounded_while_the_record_file_keeps_everything(tmp_path):
+    """A served emulator (history=N) must not grow its heap per instruction: a growing heap made CPython's
+    first full collection ~20 s into a 100 Hz show stop the serving thread for 30-47 ms, past the host's
+    20 ms reply timeout (a retried state read, superseded goal writes)."""
+    unbounded, _ = _heap_growth(None, None)
+    record = tmp_path / "bus.jsonl"
+    bounded, emu = _heap_growth(50, record)
+    assert unbounded >= 1500          # the measure sees the per-instruction growth of a kept history
+    assert bounded < 300
+    lines = [json.loads(line) for line in record.read_text().splitlines()]
+    assert emu.instructions == sum(e["event"] == "instruction" for e in lines) == 1501
+    assert 50 <= len(emu.events) <= 100 and emu.events == lines[-len(emu.events):]
 
 
 def test_emulator_survives_the_host_reopening_the_port_and_hears_only_its_baud_rate():

@@ -21,6 +21,7 @@ Examples:
 from __future__ import annotations
 
 import argparse
+import gc
 import os
 import signal
 import sys
@@ -36,17 +37,20 @@ NAME = "emulate"
 HELP = "serve an emulated servo bus on a pty (prints its path) until stopped"
 DEFAULT_MODEL = {"dynamixel": "XM430-W350", "feetech": "STS3215"}
 
+# Events a served emulator keeps in memory (its record file keeps all): a bounded heap, see buses/emulators/pty.py.
+SERVED_HISTORY = 200
+
 
 def _dynamixel(servos: list[tuple[int, str]], args: argparse.Namespace, baud: int) -> EmulatedBus:
     from chaoperform.buses.emulators.dynamixel import dynamixel_bus
 
-    return dynamixel_bus(servos, protocol=args.protocol, baud=baud, record=args.record)
+    return dynamixel_bus(servos, protocol=args.protocol, baud=baud, record=args.record, history=SERVED_HISTORY)
 
 
 def _feetech(servos: list[tuple[int, str]], args: argparse.Namespace, baud: int) -> EmulatedBus:
     from chaoperform.buses.emulators.feetech import feetech_bus
 
-    return feetech_bus(servos, record=args.record)
+    return feetech_bus(servos, record=args.record, history=SERVED_HISTORY)
 
 
 EMULATORS: dict[str, Callable[[list[tuple[int, str]], argparse.Namespace, int], EmulatedBus]] = {
@@ -100,6 +104,8 @@ def run(args: argparse.Namespace) -> int:
         if link.is_symlink():
             link.unlink()
         link.symlink_to(bus.port)
+    gc.collect()
+    gc.freeze()   # the start-up heap (the module graph) is never walked by a full collection while serving
     stop = threading.Event()
     signal.signal(signal.SIGTERM, lambda *_: stop.set())
     with bus:
@@ -116,6 +122,5 @@ def run(args: argparse.Namespace) -> int:
             pass
     if args.link and Path(args.link).is_symlink():
         os.unlink(args.link)
-    instructions = sum(1 for e in bus.events if e["event"] == "instruction")
-    print(f"stopped after {instructions} instruction(s)", file=sys.stderr)
+    print(f"stopped after {bus.instructions} instruction(s)", file=sys.stderr)
     return 0

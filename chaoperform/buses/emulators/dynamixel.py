@@ -328,12 +328,12 @@ class DynamixelCodec(Codec):
 
 
 def dynamixel_bus(servos: Iterable[tuple[int, str]], *, protocol: float | None = None, baud: int = 1_000_000,
-                  record: str | Path | None = None, seed: int = 0) -> EmulatedBus:
+                  record: str | Path | None = None, seed: int = 0, history: int | None = None) -> EmulatedBus:
     """An emulated Dynamixel bus with (id, model name) servos listening at `baud` (they answer a host at that
-    rate only, as on a real bus); the protocol follows the models' table."""
+    rate only, as on a real bus); the protocol follows the models' table. `history`: see EmulatedBus."""
     emulated = [DynamixelServo(servo_id, model) for servo_id, model in servos]
     for servo in emulated:
         servo.set_baud(baud)
     if protocol is None:
         protocol = emulated[0].table.protocol if emulated else 2.0
-    return EmulatedBus(DynamixelCodec(protocol), emulated, record=record, seed=seed)
+    return EmulatedBus(DynamixelCodec(protocol), emulated, record=record, seed=seed, history=history)

@@ -141,7 +141,9 @@ class FeetechCodec(Codec):
         return []
 
 
-def feetech_bus(servos: Iterable[tuple[int, str]], *, record: str | Path | None = None, seed: int = 0) -> EmulatedBus:
-    """An emulated Feetech chain of (id, model name) servos, e.g. [(1, "STS3215"), (2, "STS3215")]."""
+def feetech_bus(servos: Iterable[tuple[int, str]], *, record: str | Path | None = None, seed: int = 0,
+                history: int | None = None) -> EmulatedBus:
+    """An emulated Feetech chain of (id, model name) servos, e.g. [(1, "STS3215"), (2, "STS3215")];
+    `history`: see EmulatedBus."""
     return EmulatedBus(FeetechCodec(), [FeetechServo(servo_id, *lookup(model)) for servo_id, model in servos],
-                       record=record, seed=seed)
+                       record=record, seed=seed, history=history)

@@ -21,6 +21,12 @@ param byte removed before framing, `vanish`), runs the motion model (present pos
 at `speed()`, load from motion and an external load, temperature rising with load², overheat/overload error
 flags, torque shutdown) and records every instruction with its decoded register writes and a
 `time.monotonic()` timestamp in `bus.events` (and, optionally, a JSON-lines file flushed per line).
+
+A served emulator stands in for hardware, which never pauses: a long-running one keeps only the last
+`history` events in memory (the record file holds them all) and the caller freezes the start-up heap
+(`gc.freeze()`), so CPython's full collections never walk a growing heap on the serving thread. Unbounded,
+the first full pass came ~20 s into a 100 Hz show and stopped the thread for 30-47 ms, past the host's
+20 ms reply timeout: the host retried the sync read and the goal writes of those ticks were superseded.
 """
 
 from __future__ import annotations
@@ -278,14 +284,16 @@ class EmulatedBus:
     """Servos behind one codec on a pty. Use as a context manager, or start()/stop()."""
 
     def __init__(self, codec: Codec, servos: Iterable[EmulatedServo], *, record: str | Path | None = None,
-                 seed: int = 0) -> None:
+                 seed: int = 0, history: int | None = None) -> None:
         self.codec = codec
         self.servos = {s.id: s for s in servos}
         for servo in self.servos.values():
             servo.on_write = self._on_write
             servo.on_shutdown = self._on_shutdown
         self.faults: list[Fault] = []
-        self.events: list[dict[str, Any]] = []
+        self.events: list[dict[str, Any]] = []   # the last `history` events (None: all of them)
+        self.history = history
+        self.instructions = 0                    # instructions handled, whatever `history` keeps
         self.lock = threading.RLock()
         self._rng = random.Random(seed)
         self._record_file = open(record, "a", encoding="utf-8") if record else None
@@ -420,7 +428,10 @@ class EmulatedBus:
     # -- record ---------------------------------------------------------------------------------------
     def _record(self, event: dict[str, Any]) -> None:
         event = {"t": time.monotonic(), **event}
-        self.events.append(event)
+        if self.history is None or self.history > 0:
+            self.events.append(event)
+            if self.history is not None and len(self.events) > 2 * self.history:
+                del self.events[: -self.history]
         if self._record_file is not None:
             self._record_file.write(json.dumps(event) + "\n")
             self._record_file.flush()
@@ -470,6 +481,7 @@ class EmulatedBus:
         self.host_baud = self._read_host_baud()
         self._writes = []
         replies = self.codec.execute(self, instruction)
+        self.instructions += 1
         self._record({"event": "instruction", **self.codec.describe(instruction), "writes": self._writes})
         self._last_due = 0.0
         for reply in replies:
