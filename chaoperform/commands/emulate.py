@@ -15,7 +15,7 @@ JSON lines, flushed per line.
 Examples:
   chaoperform emulate dynamixel --figure marionette
   chaoperform emulate dynamixel --ids 1-6 --model XM430-W350 --fault late:2:60 --record bus.jsonl
-  chaoperform emulate feetech --figure so_arm --link /tmp/feetech0
+  chaoperform emulate feetech --figure tabletop --link /tmp/feetech0
 """
 
 from __future__ import annotations
