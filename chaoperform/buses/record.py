@@ -26,6 +26,7 @@ from typing import IO, Any, TypeVar
 
 from chaoperform.buses.base import Bus, BusError, BusTimeout, ServoInfo, ServoState
 from chaoperform.errors import InputError
+from chaoperform.jsonlines import read_objects
 
 FORMAT = "chaoperform.buslog/1"
 COMMANDS = ("set_torque", "write_goals", "set_profile", "reboot")
@@ -172,22 +173,7 @@ def _state_fields(state: ServoState) -> dict[str, Any]:
 
 def read_records(path: str | Path) -> Iterator[dict[str, Any]]:
     """The records of a bus log, checked: InputError naming the line for anything malformed."""
-    path = Path(path)
-    try:
-        lines = path.read_text(encoding="utf-8").splitlines()
-    except OSError as err:
-        raise InputError(path, None, f"cannot read the bus log: {err}") from None
-    for number, line in enumerate(lines, 1):
-        if not line.strip():
-            continue
-        try:
-            record = json.loads(line)
-        except json.JSONDecodeError as err:
-            if number == len(lines):  # a line cut short by a crash: everything before it is good
-                return
-            raise InputError(path, f"line {number}", f"not JSON ({err.msg})") from None
-        if not isinstance(record, dict):
-            raise InputError(path, f"line {number}", "each line must be a JSON object")
+    for number, record in read_objects(path, "no such bus log"):
         if number == 1 and record.get("format") != FORMAT:
             raise InputError(path, "line 1", f"not a chaoperform bus log (expected format {FORMAT!r})")
         if not isinstance(record.get("t"), (int, float)) or not isinstance(record.get("op"), str):

@@ -18,6 +18,7 @@ from typing import Any
 import numpy as np
 
 from chaoperform.errors import InputError
+from chaoperform.jsonlines import read_objects
 
 FORMAT = "chaoperform.showlog/1"
 _DONE = object()
@@ -81,26 +82,10 @@ def _plain(value: Any) -> Any:
 
 def read_log(path: str | Path) -> tuple[dict[str, Any], Iterator[dict[str, Any]]]:
     """The header and an iterator over the remaining records; InputError names the line of a bad one."""
-    path = Path(path)
-    try:
-        lines = path.read_text(encoding="utf-8").splitlines()
-    except FileNotFoundError:
-        raise InputError(path, None, "no such show log (perform writes one; see the show's log setting)") from None
-    except (OSError, UnicodeDecodeError) as err:
-        raise InputError(path, None, f"cannot read: {err}") from None
-    records = []
-    for number, text in enumerate(lines, 1):
-        if not text.strip():
-            continue
-        try:
-            item = json.loads(text)
-        except json.JSONDecodeError as err:
-            if number == len(lines):      # a crash may cut the last line: keep everything before it
-                break
-            raise InputError(path, f"line {number}", f"not JSON: {err.msg}") from None
-        if not isinstance(item, dict) or not isinstance(item.get("type"), str):
+    records = list(read_objects(path, "no such show log (perform writes one; see the show's log setting)"))
+    for number, item in records:
+        if not isinstance(item.get("type"), str):
             raise InputError(path, f"line {number}", "each line must be an object with a \"type\"")
-        records.append((number, item))
     if not records or records[0][1].get("format") != FORMAT:
         raise InputError(path, "line 1", f"not a show log: the first line must be a {FORMAT} header")
     header = records[0][1]
