@@ -10,6 +10,7 @@ from __future__ import annotations
 import math
 import tomllib
 from dataclasses import dataclass, field, replace
+from functools import cached_property
 from pathlib import Path
 from typing import Any
 
@@ -112,29 +113,35 @@ class Figure:
     def __len__(self) -> int:
         return len(self.servos)
 
-    @property
+    @cached_property
     def names(self) -> tuple[str, ...]:
         return tuple(s.name for s in self.servos)
 
-    @property
+    def _column(self, attribute: str, dtype: type = float) -> np.ndarray:
+        """A read-only vector of one servo field, in servo order (computed once: the live loop reads these)."""
+        values = np.array([getattr(s, attribute) for s in self.servos], dtype=dtype)
+        values.setflags(write=False)
+        return values
+
+    @cached_property
     def ids(self) -> np.ndarray:
-        return np.array([s.id for s in self.servos], dtype=int)
+        return self._column("id", int)
 
-    @property
+    @cached_property
     def lower(self) -> np.ndarray:
-        return np.array([s.lower for s in self.servos])
+        return self._column("lower")
 
-    @property
+    @cached_property
     def upper(self) -> np.ndarray:
-        return np.array([s.upper for s in self.servos])
+        return self._column("upper")
 
-    @property
+    @cached_property
     def max_speed(self) -> np.ndarray:
-        return np.array([s.max_speed for s in self.servos])
+        return self._column("max_speed")
 
-    @property
+    @cached_property
     def max_accel(self) -> np.ndarray:
-        return np.array([s.max_accel for s in self.servos])
+        return self._column("max_accel")
 
     def index(self, servo_name: str) -> int:
         return self.names.index(servo_name)
