@@ -1,14 +1,14 @@
-"""The `chaoperform` command: discovers subcommands in chaoperform.commands."""
+"""The `chaoperform` command: the subcommands of chaoperform.commands, importing only the one that runs."""
 
 from __future__ import annotations
 
 import argparse
 import importlib
-import pkgutil
 import sys
-from types import ModuleType
+from collections.abc import Sequence
 
-from chaoperform import __version__, commands
+from chaoperform import __version__
+from chaoperform.commands import COMMANDS
 from chaoperform.errors import InputError
 
 DESCRIPTION = """\
@@ -19,33 +19,31 @@ corpus, and every setpoint is checked in MuJoCo before it reaches Dynamixel, Fee
 """
 
 
-def _command_modules() -> list[ModuleType]:
-    found = []
-    for info in sorted(pkgutil.iter_modules(commands.__path__), key=lambda i: i.name):
-        if info.name.startswith("_"):
-            continue
-        found.append(importlib.import_module(f"{commands.__name__}.{info.name}"))
-    return found
-
-
-def build_parser() -> argparse.ArgumentParser:
+def build_parser(command: str | None = None) -> argparse.ArgumentParser:
+    """The parser listing every command; only ``command`` (if one of them) is imported and configured."""
     parser = argparse.ArgumentParser(
         prog="chaoperform", description=DESCRIPTION, formatter_class=argparse.RawDescriptionHelpFormatter
     )
     parser.add_argument("--version", action="version", version=f"chaoperform {__version__}")
     sub = parser.add_subparsers(dest="command", metavar="COMMAND", required=True)
-    for module in _command_modules():
-        cmd = sub.add_parser(
-            module.NAME, help=module.HELP, description=module.__doc__,
-            formatter_class=argparse.RawDescriptionHelpFormatter,
-        )
-        module.configure(cmd)
-        cmd.set_defaults(_run=module.run)
+    for name, (module_name, help_text) in COMMANDS.items():
+        cmd = sub.add_parser(name, help=help_text, formatter_class=argparse.RawDescriptionHelpFormatter)
+        if name == command:
+            module = importlib.import_module(f"chaoperform.commands.{module_name}")
+            cmd.description = module.__doc__
+            module.configure(cmd)
+            cmd.set_defaults(_run=module.run)
     return parser
 
 
+def _command_of(argv: Sequence[str]) -> str | None:
+    """The command named on the line: the first argument that is not an option (top-level options take no value)."""
+    return next((a for a in argv if not a.startswith("-")), None)
+
+
 def main(argv: list[str] | None = None) -> int:
-    args = build_parser().parse_args(argv)
+    argv = sys.argv[1:] if argv is None else argv
+    args = build_parser(_command_of(argv)).parse_args(argv)
     try:
         return int(args._run(args) or 0)
     except InputError as err:

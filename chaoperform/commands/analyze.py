@@ -26,8 +26,6 @@ from chaoperform.chaos.record import load_record, source_indices
 from chaoperform.corpus.metrics import smoothing_section
 from chaoperform.errors import InputError
 
-NAME = "analyze"
-HELP = "resemblance metrics of a variation record beside random and block-shuffle baselines"
 
 Sequences = dict[str, list]  # label -> posture sequence (keyframe indices, None for inserted postures)
 Section = Callable[[dict, Sequences], MetricTable]

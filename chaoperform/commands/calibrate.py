@@ -42,8 +42,6 @@ from chaoperform.buses import open_bus
 from chaoperform.buses.base import BusError, BusTimeout, PortLost
 from chaoperform.errors import InputError
 
-NAME = "calibrate"
-HELP = "measure a figure's servo zero offsets, directions and ranges (torque off, pose by hand)"
 UNMOVED_RAD = 0.05        # a joint that moved less than this keeps the figure's limits
 DIRECTION_TICKS = 20      # the least movement that tells a direction
 

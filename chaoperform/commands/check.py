@@ -27,8 +27,6 @@ from chaoperform.figure.gate import SafetyGate, SequenceCheck
 from chaoperform.figure.planner import plan
 from chaoperform.figure.sequence import load_keyframes
 
-NAME = "check"
-HELP = "report joint-limit and self-collision violations of a piece on a figure, before and after the gate"
 LISTED = 3  # worst joints / pairs shown per table
 
 

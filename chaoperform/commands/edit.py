@@ -16,9 +16,6 @@ from __future__ import annotations
 
 import argparse
 
-NAME = "edit"
-HELP = "list, approve, discard or replace the corpus postures inserted by smooth"
-
 
 def configure(parser: argparse.ArgumentParser) -> None:
     parser.add_argument("record", metavar="RECORD.json", help="a smoothed variation record")

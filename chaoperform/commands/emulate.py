@@ -33,8 +33,6 @@ from chaoperform.buses.emulators.pty import FAULT_KINDS, EmulatedBus, Fault
 from chaoperform.commands.scan import parse_ids
 from chaoperform.errors import InputError
 
-NAME = "emulate"
-HELP = "serve an emulated servo bus on a pty (prints its path) until stopped"
 DEFAULT_MODEL = {"dynamixel": "XM430-W350", "feetech": "STS3215"}
 
 # Events a served emulator keeps in memory (its record file keeps all): a bounded heap, see buses/emulators/pty.py.

@@ -40,9 +40,6 @@ from chaoperform.live.runtime import Settings
 from chaoperform.live.session import Session, run_session
 from chaoperform.show import BACKENDS, Show, load_show
 
-NAME = "perform"
-HELP = "perform a show live on a servo figure (simulated by default), with OSC/MIDI/keyboard cues"
-
 
 def configure(parser: argparse.ArgumentParser) -> None:
     parser.add_argument("show", help="show file, e.g. shows/demo.toml")

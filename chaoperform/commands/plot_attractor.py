@@ -23,8 +23,6 @@ from chaoperform.chaos.partition import AttractorPartition
 from chaoperform.commands.vary import configure_variation, keyframes_of, make_partition, make_stream, shown
 from chaoperform.errors import InputError
 
-NAME = "plot-attractor"
-HELP = "draw trajectory, generators, Voronoi cells and a variation's itinerary to a PNG"
 
 PLANES = {"xy": (0, 1), "xz": (0, 2), "yz": (1, 2)}
 

@@ -28,9 +28,6 @@ from chaoperform.figure.definition import load_figure
 from chaoperform.figure.preview import FORMATS, has_display, render_angles, view_angles
 from chaoperform.figure.sequence import load_keyframes
 
-NAME = "preview"
-HELP = "render a piece or variation on a figure to .mp4, .gif or a contact-sheet .png (or the viewer)"
-
 
 def configure(parser: argparse.ArgumentParser) -> None:
     parser.add_argument("piece", metavar="SOURCE_OR_RECORD", help=".bvh / .poses.json piece or variation record .json")

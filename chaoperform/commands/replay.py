@@ -25,9 +25,6 @@ from chaoperform.live.runtime import Settings
 from chaoperform.live.session import Session, run_session
 from chaoperform.show import TempoSpec
 
-NAME = "replay"
-HELP = "play a show log back on any back end (through the safety gate again)"
-
 
 def configure(parser: argparse.ArgumentParser) -> None:
     parser.add_argument("log_file", metavar="LOG", help="show log (JSON lines) written by perform")

@@ -25,8 +25,6 @@ from chaoperform.buses import open_bus
 from chaoperform.buses.base import BusError
 from chaoperform.errors import InputError
 
-NAME = "scan"
-HELP = "list the servos answering on a Dynamixel or Feetech bus"
 ID_RANGE = {"dynamixel": (0, 252), "feetech": (0, 253)}
 # `--baud all`: factory defaults first (X series ship at 57600, AX at 1 M, STS at 1 M), then the usual others.
 COMMON_BAUDS = {"dynamixel": (57600, 1000000, 115200, 2000000, 3000000, 4000000, 9600),

@@ -23,9 +23,6 @@ import argparse
 
 from chaoperform.corpus import options
 
-NAME = "smooth"
-HELP = "bridge a variation's abrupt transitions with corpus postures (record + optional BVH)"
-
 
 def configure(parser: argparse.ArgumentParser) -> None:
     parser.add_argument("record", metavar="RECORD.json", help="a variation record written by `chaoperform vary`")

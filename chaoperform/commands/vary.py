@@ -35,8 +35,6 @@ from chaoperform.corpus import options as corpus_options
 from chaoperform.errors import InputError
 from chaoperform.motion.motion import Motion
 
-NAME = "vary"
-HELP = "make a chaotic variation of a piece: record (JSON) and optionally a playable BVH"
 
 PROGRESS_FROM = 20_000  # postures; shorter variations finish before a bar would help
 
