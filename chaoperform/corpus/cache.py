@@ -19,14 +19,10 @@ from pathlib import Path
 
 import numpy as np
 
+from chaoperform.cachedir import cache_dir
 from chaoperform.corpus.model import MODEL_FORMAT, CorpusModel
 
 DIGEST = 64  # hex characters of the trailing sha256
-
-
-def cache_dir() -> Path:
-    env = os.environ.get("CHAOPERFORM_CACHE")
-    return Path(env) if env else Path.home() / ".cache" / "chaoperform"
 
 
 def _path(key: str) -> Path:
