@@ -17,12 +17,13 @@ import math
 import numpy as np
 
 from chaoperform.chaos.integrate import Sampling
+from chaoperform.chaos.lyapunov_cache import cached, estimate_key
 from chaoperform.chaos.partition import AttractorPartition
 from chaoperform.errors import InputError
 
 SMALLEST_EPS = 1e-13  # relative to |x0[0]|: below this the displaced start rounds to nearly x0
 
-_CACHE: dict[tuple, float] = {}
+_MEMO: dict[tuple, float] = {}
 
 
 def largest_lyapunov(sampling: Sampling, duration: float = 400.0, renormalise_every: int = 10,
@@ -30,17 +31,21 @@ def largest_lyapunov(sampling: Sampling, duration: float = 400.0, renormalise_ev
     """Benettin's estimate of the largest Lyapunov exponent (1/time unit) at the sampling's step h.
 
     Two trajectories d0 apart are integrated from the system's x0 after the transient; every
-    ``renormalise_every`` steps their separation is logged and rescaled back to d0.
+    ``renormalise_every`` steps their separation is logged and rescaled back to d0. Estimates are
+    kept in memory and on disk (chaoperform.chaos.lyapunov_cache).
     """
-    key = (sampling.system.name, id(sampling.system.field), tuple(sorted(sampling.params.items())),
-           sampling.h, sampling.transient, duration, renormalise_every, d0)
-    if key not in _CACHE:
-        x = sampling.start(np.array(sampling.system.x0))
-        rounds = max(1, round(duration / (sampling.h * renormalise_every)))
-        direction = np.ones(len(x)) / math.sqrt(len(x))
-        growth = log_growth(sampling, x, direction, rounds * renormalise_every, renormalise_every, d0)
-        _CACHE[key] = growth / (rounds * renormalise_every * sampling.h)
-    return _CACHE[key]
+    settings = (sampling.h, sampling.transient, duration, renormalise_every, d0)
+    memo = (sampling.system.name, id(sampling.system.field), tuple(sorted(sampling.params.items())), settings)
+    if memo not in _MEMO:
+        def estimate() -> float:
+            x = sampling.start(np.array(sampling.system.x0))
+            rounds = max(1, round(duration / (sampling.h * renormalise_every)))
+            direction = np.ones(len(x)) / math.sqrt(len(x))
+            growth = log_growth(sampling, x, direction, rounds * renormalise_every, renormalise_every, d0)
+            return growth / (rounds * renormalise_every * sampling.h)
+
+        _MEMO[memo] = cached(estimate_key(sampling.system, sampling.params, settings), estimate)
+    return _MEMO[memo]
 
 
 def log_growth(sampling: Sampling, x: list[float], direction: np.ndarray, steps: int,
