@@ -16,6 +16,7 @@ from pathlib import Path
 from typing import Any
 
 from chaoperform.errors import InputError
+from chaoperform.resources import Kind, available, resolve
 
 BACKENDS = ("sim", "dynamixel", "feetech", "record")
 SMOOTHING = ("path", "jointwise", "none")
@@ -193,9 +194,10 @@ class _Checker:
 
 def load_show(path: str | Path) -> Show:
     """Read and validate a show file; every problem is an InputError naming the key."""
-    path = Path(path)
+    path = resolve(Kind.SHOW, path)
     if not path.is_file():
-        raise InputError(path, None, "no such show file (try shows/demo.toml)")
+        known = ", ".join(found.name for found in available(Kind.SHOW))
+        raise InputError(path, None, f"no such show file (shows by name: {known})")
     try:
         data = tomllib.loads(path.read_text(encoding="utf-8"))
     except (tomllib.TOMLDecodeError, UnicodeDecodeError) as err:

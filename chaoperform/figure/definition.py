@@ -17,8 +17,9 @@ from typing import Any
 import numpy as np
 
 from chaoperform.errors import InputError
+from chaoperform.resources import Kind, available, bundled_dir, calibration_path, resolve
 
-ROBOTS_DIR = Path(__file__).resolve().parents[2] / "robots"
+ROBOTS_DIR = bundled_dir() / Kind.FIGURE.value
 SKELETONS_DIR = ROBOTS_DIR / "skeletons"
 BUS_KINDS = ("dynamixel", "feetech", "sim")
 FEETECH_PROTOCOLS = {"sts": 0.0, "scs": 1.0}
@@ -179,15 +180,13 @@ class Figure:
 
 
 def figure_path(name_or_path: str | Path) -> Path:
-    """robots/NAME.toml for a bare name, else the path as given."""
-    text = str(name_or_path)
-    if text.endswith(".toml") or "/" in text or "\\" in text:
-        return Path(text)
-    return ROBOTS_DIR / f"{text}.toml"
+    """The figure file a name stands for (./robots, the user directory, bundled), else the path as given."""
+    return resolve(Kind.FIGURE, name_or_path)
 
 
 def available_figures() -> list[str]:
-    return sorted(p.stem for p in ROBOTS_DIR.glob("*.toml") if not p.stem.endswith(".calibration"))
+    """Names of the figures a bare name can reach."""
+    return [found.name for found in available(Kind.FIGURE)]
 
 
 def read_toml(path: Path) -> dict[str, Any]:
@@ -353,7 +352,7 @@ def _check_servos(path: Path, servos: list[Servo], model, hinges: dict[str, int]
 
 
 def _calibrate(figure_file: Path, servos: list[Servo]) -> tuple[list[Servo], Path | None]:
-    path = figure_file.with_name(f"{figure_file.stem}.calibration.toml")
+    path = calibration_path(figure_file)
     if not path.exists():
         return servos, None
     data = read_toml(path)
@@ -464,7 +463,7 @@ def load_figure(name_or_path: str | Path) -> Figure:
     path = figure_path(name_or_path)
     if not path.exists():
         known = ", ".join(available_figures())
-        raise InputError(path, None, f"no such figure file (bundled figures: {known})")
+        raise InputError(path, None, f"no such figure file (figures by name: {known})")
     data = read_toml(path)
     _unknown(path, "", data, TOP_FIELDS)
     name = _string(path, "name", data.get("name", path.stem))

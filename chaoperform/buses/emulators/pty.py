@@ -436,6 +436,14 @@ class EmulatedBus:
             self._record_file.write(json.dumps(event) + "\n")
             self._record_file.flush()
 
+    def _renumber(self) -> None:
+        """A servo whose ID register was written answers at its new id from the next instruction on."""
+        for servo in [s for s in self.servos.values() if s.get("ID") != s.id]:
+            if servo.get("ID") not in self.servos:
+                del self.servos[servo.id]
+                servo.id = servo.get("ID")
+                self.servos[servo.id] = servo
+
     def _on_write(self, servo: EmulatedServo, reg: Register, value: int) -> None:
         self._writes.append({"id": servo.id, "register": reg.name, "value": value})
 
@@ -481,6 +489,8 @@ class EmulatedBus:
         self.host_baud = self._read_host_baud()
         self._writes = []
         replies = self.codec.execute(self, instruction)
+        if any(write["register"] == "ID" for write in self._writes):
+            self._renumber()
         self.instructions += 1
         self._record({"event": "instruction", **self.codec.describe(instruction), "writes": self._writes})
         self._last_due = 0.0

@@ -18,7 +18,7 @@ from __future__ import annotations
 
 import threading
 import time
-from collections.abc import Iterable, Iterator, Mapping, Sequence
+from collections.abc import Iterable, Iterator, Mapping
 from contextlib import contextmanager
 
 import scservo_sdk as scs
@@ -65,13 +65,6 @@ class FeetechBus(SdkBus):
 
     # -- Bus interface ------------------------------------------------------------------------------------
 
-    def read_state(self, ids: Sequence[int]) -> dict[int, ServoState]:
-        """Position, load, voltage, temperature and the Status fault bits (also those of the error byte)."""
-        def state() -> dict[int, ServoState]:
-            replies = self._retry(lambda: self._sync_read(self._state_start, self._state_len, list(ids)))
-            return {i: self._state(i, replies[i]) for i in ids}
-        return self._call(state)
-
     def set_profile(self, ids: Iterable[int], velocity: int, acceleration: int) -> None:
         """Goal_Velocity in ticks/s (0 = the servo's maximum) and Acceleration in 100 ticks/s^2 (0 = maximum)."""
         def profile() -> None:
@@ -91,6 +84,14 @@ class FeetechBus(SdkBus):
     def write_eeprom(self, servo_id: int, name: str, value: int) -> None:
         """Torque off, unlock, write, lock, read back. Torque stays off afterwards."""
         self._call(self._eeprom, servo_id, name, value)
+
+    def write_eeprom_unlocked(self, servo_id: int, name: str, value: int) -> None:
+        """Torque off, unlock, write, and leave the EEPROM unlocked: for ID and Baud_Rate, after which the servo
+        answers elsewhere; lock it there with write_register(new_id, "Lock", 1) so the change persists."""
+        def write() -> None:
+            for register, data in (("Torque_Enable", 0), (self.lock, 0), (name, value)):
+                self._write(servo_id, register, data)
+        self._call(write)
 
     def configure(self, ids: Iterable[int], *, limits: Mapping[int, tuple[int, int]] | None = None,
                   profile: tuple[int, int] | None = None) -> list[str]:
@@ -133,6 +134,11 @@ class FeetechBus(SdkBus):
                 self._write(servo_id, "Acceleration", profile[1])
                 self._write(servo_id, "Goal_Velocity", profile[0])
         return changes
+
+    def _read_state(self, ids: list[int]) -> dict[int, ServoState]:
+        """Position, load, voltage, temperature and the Status fault bits (also those of the error byte)."""
+        replies = self._retry(lambda: self._sync_read(self._state_start, self._state_len, ids))
+        return {i: self._state(i, replies[i]) for i in ids}
 
     def _make_packets(self) -> object:
         return scs.PacketHandler(int(self.table.protocol))
