@@ -80,7 +80,10 @@ def _voronoi_segments(points: np.ndarray) -> np.ndarray:
 
 def plot(partition: AttractorPartition, itinerary: list[int], plane: str, title: str, out: str) -> None:
     """Write the figure to ``out``."""
-    import matplotlib
+    try:
+        import matplotlib
+    except ImportError:
+        raise InputError("plot-attractor", None, 'needs matplotlib: pip install "chaoperform[plot]"') from None
 
     matplotlib.use("Agg")
     import matplotlib.pyplot as plt
