@@ -6,6 +6,7 @@ import argparse
 import importlib
 import sys
 from collections.abc import Sequence
+from typing import NoReturn
 
 from chaoperform import __version__
 from chaoperform.commands import COMMANDS
@@ -19,9 +20,16 @@ corpus, and every setpoint is checked in MuJoCo before it reaches Dynamixel, Fee
 """
 
 
+class _Parser(argparse.ArgumentParser):
+    """An argument parser whose errors are one line naming the option, with exit code 2."""
+
+    def error(self, message: str) -> NoReturn:
+        self.exit(2, f"{self.prog}: error: {message} (see {self.prog} --help)\n")
+
+
 def build_parser(command: str | None = None) -> argparse.ArgumentParser:
     """The parser listing every command; only ``command`` (if one of them) is imported and configured."""
-    parser = argparse.ArgumentParser(
+    parser = _Parser(
         prog="chaoperform", description=DESCRIPTION, formatter_class=argparse.RawDescriptionHelpFormatter
     )
     parser.add_argument("--version", action="version", version=f"chaoperform {__version__}")
