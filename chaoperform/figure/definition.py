@@ -32,7 +32,7 @@ SERVO_DEFAULT_FIELDS = SERVO_FIELDS - {"name", "id", "joint", "lower", "upper"}
 SAFETY_FIELDS = ("joint_margin", "clearance", "stale_timeout", "temperature_warn", "temperature_slow",
                  "temperature_stop", "load_warn", "load_slow", "load_stop")
 TOP_FIELDS = {"name", "description", "mjcf", "mjcf_free", "bus", "safety", "servo_defaults", "servo",
-              "safe_pose", "group"}
+              "safe_pose", "group", "fixed_links"}
 CALIBRATION_FIELDS = {"zero_offset", "sign", "lower", "upper"}
 
 
@@ -110,6 +110,7 @@ class Figure:
     description: str = ""
     calibration_path: Path | None = None
     axes: np.ndarray = field(default_factory=lambda: np.zeros((0, 3)))
+    fixed_links: tuple[str, ...] = ()  # MJCF bodies welded to the world: they cannot follow the source's torso
 
     def __len__(self) -> int:
         return len(self.servos)
@@ -390,6 +391,21 @@ def _axes(path: Path, model, servos: list[Servo]) -> np.ndarray:
     return np.array([data.xaxis[mujoco.mj_name2id(model, mujoco.mjtObj.mjOBJ_JOINT, s.joint)] for s in servos])
 
 
+def _fixed_links(path: Path, data: Any, model) -> tuple[str, ...]:
+    """`fixed_links`: names of MJCF bodies welded to the world (no joint between them and the world)."""
+    import mujoco
+
+    if data is None:
+        return ()
+    if not isinstance(data, list) or not all(isinstance(n, str) and n for n in data):
+        raise InputError(path, "fixed_links", "expected a list of MJCF body names")
+    for name in data:
+        body = mujoco.mj_name2id(model, mujoco.mjtObj.mjOBJ_BODY, name)
+        if body <= 0 or model.body_weldid[body] != 0:
+            raise InputError(path, "fixed_links", f"{name!r} is not an MJCF body welded to the world")
+    return tuple(data)
+
+
 def _groups(path: Path, data: dict[str, Any], servos: list[Servo], axes: np.ndarray) -> list[Group]:
     rows = data.get("group")
     if not isinstance(rows, list) or not rows:
@@ -490,4 +506,5 @@ def load_figure(name_or_path: str | Path) -> Figure:
         safe_pose=_safe_pose(path, data.get("safe_pose"), servos),
         groups=tuple(_groups(path, data, servos, axes)),
         description=str(data.get("description", "")), calibration_path=calibration, axes=axes,
+        fixed_links=_fixed_links(path, data.get("fixed_links"), model),
     )

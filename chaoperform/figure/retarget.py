@@ -11,6 +11,17 @@ angles in servo order (proper sequences such as YXY drop the twist about the chi
 has two solutions; the retargeter keeps the one nearest its previous output (limit violations penalised,
 smaller dropped twist breaking ties), holds the first angle near the gimbal singularity and blends back
 outside it (group `singular`, rad of |sin| or |cos| of the middle angle), and clamps every servo to its limits.
+
+Fixed torso: where the group's parent link is one of the figure's `fixed_links` (or turns about one servo
+relative to one, as the tabletop's torso), that link cannot take the source's pelvis or spine rotation. Such
+groups keep their segment's direction in the world, heading removed (the audience's view), instead of its
+angle to the parent segment:
+
+    R' = F^T · S · R      (S: source parent segment in the heading frame; F: the figure's parent link)
+
+The heading frame stands on the family's `up` axis, facing where the family's `pelvis` faces. With a free base
+(previews that follow the root) the fixed links take the pelvis orientation, F = S_pelvis, so the legs keep
+the ordinary mapping and only the spine's bend goes to arms and head.
 """
 
 from __future__ import annotations
@@ -40,6 +51,8 @@ class SkeletonFamily:
     identify: tuple[str, ...]
     default_frame: np.ndarray | None
     frames: dict[str, np.ndarray]
+    pelvis: str | None = None
+    up: np.ndarray | None = None
 
     def matches(self, skeleton: Skeleton) -> bool:
         return all(n in skeleton.names for n in self.identify)
@@ -53,17 +66,19 @@ class SkeletonFamily:
         return self.default_frame
 
 
+def _vector(path: Path, where: str, value: object) -> np.ndarray:
+    ok = isinstance(value, list) and len(value) == 3 and all(
+        isinstance(c, (int, float)) and not isinstance(c, bool) and math.isfinite(c) for c in value)
+    if not ok or np.linalg.norm(value) < 1e-9:
+        raise InputError(path, where, "expected a non-zero vector of 3 finite numbers")
+    return np.asarray(value, dtype=float)
+
+
 def _frame(path: Path, where: str, table: object) -> np.ndarray:
     if not isinstance(table, dict) or len(table) != 2 or set(table) - set(AXIS_NAMES):
         raise InputError(path, where, "give exactly two of x, y, z as local vectors (the first is kept exactly)")
     (k1, v1), (k2, v2) = table.items()
-    vectors = []
-    for key, value in ((k1, v1), (k2, v2)):
-        ok = isinstance(value, list) and len(value) == 3 and all(
-            isinstance(c, (int, float)) and not isinstance(c, bool) and math.isfinite(c) for c in value)
-        if not ok or np.linalg.norm(value) < 1e-9:
-            raise InputError(path, f"{where}.{key}", "expected a non-zero vector of 3 finite numbers")
-        vectors.append(np.asarray(value, dtype=float))
+    vectors = [_vector(path, f"{where}.{key}", value) for key, value in ((k1, v1), (k2, v2))]
     first = vectors[0] / np.linalg.norm(vectors[0])
     second = vectors[1] - first * (first @ vectors[1])
     if np.linalg.norm(second) < 1e-6:
@@ -80,7 +95,7 @@ def _frame(path: Path, where: str, table: object) -> np.ndarray:
 
 def load_family(path: Path) -> SkeletonFamily:
     data = read_toml(path)
-    extra = set(data) - {"name", "description", "identify", "default_frame", "frames"}
+    extra = set(data) - {"name", "description", "identify", "default_frame", "frames", "pelvis", "up"}
     if extra:
         raise InputError(path, sorted(extra)[0], "unknown key")
     identify = data.get("identify")
@@ -91,7 +106,12 @@ def load_family(path: Path) -> SkeletonFamily:
     if not isinstance(frames_table, dict):
         raise InputError(path, "frames", "expected a table of joint frames")
     frames = {joint: _frame(path, f"frames.{joint}", t) for joint, t in frames_table.items()}
-    return SkeletonFamily(str(data.get("name", path.stem)), path, tuple(identify), default, frames)
+    pelvis = data.get("pelvis")
+    if pelvis is not None and (not isinstance(pelvis, str) or not pelvis):
+        raise InputError(path, "pelvis", "expected the name of the pelvis joint")
+    up = _vector(path, "up", data["up"]) if "up" in data else None
+    up = None if up is None else up / np.linalg.norm(up)
+    return SkeletonFamily(str(data.get("name", path.stem)), path, tuple(identify), default, frames, pelvis, up)
 
 
 def load_families(directory: Path = SKELETONS_DIR) -> dict[str, SkeletonFamily]:
@@ -131,10 +151,27 @@ def _quat_to_matrix(q: np.ndarray) -> np.ndarray:
     return (outer @ QUADRATIC).reshape(q.shape[:-1] + (3, 3))
 
 
-def _axis_rotation(axis: np.ndarray, angle: float) -> np.ndarray:
-    """Rodrigues: the rotation matrix about a unit axis by an angle."""
-    k = np.array([[0, -axis[2], axis[1]], [axis[2], 0, -axis[0]], [-axis[1], axis[0], 0]])
-    return np.eye(3) + math.sin(angle) * k + (1 - math.cos(angle)) * (k @ k)
+def _axis_rotations(axes: np.ndarray, angles: np.ndarray) -> np.ndarray:
+    """Rodrigues, batched: rotations (..., G, 3, 3) about unit axes (G, 3) by angles (..., G)."""
+    k = np.zeros(axes.shape[:-1] + (3, 3))
+    k[..., 0, 1], k[..., 0, 2], k[..., 1, 2] = -axes[..., 2], axes[..., 1], -axes[..., 0]
+    k = k - np.swapaxes(k, -1, -2)
+    sin, cos = np.sin(angles)[..., None, None], np.cos(angles)[..., None, None]
+    return np.eye(3) + sin * k + (1 - cos) * (k @ k)
+
+
+def heading_frames(pelvis: np.ndarray, up: np.ndarray) -> np.ndarray:
+    """Heading frames (..., 3, 3), columns forward, left, up in source world coordinates, of pelvis frames.
+
+    Forward is the pelvis x axis and its y axis turned forward, both laid flat and summed: the pair never
+    vanishes together, and a bow (pitch about the pelvis y axis) keeps the left axis flat.
+    """
+    x, y = pelvis[..., :, 0], pelvis[..., :, 1]
+    flat_x = x - _dot(x, up)[..., None] * up
+    flat_y = y - _dot(y, up)[..., None] * up
+    forward = flat_x + np.cross(flat_y, up)
+    forward /= np.linalg.norm(forward, axis=-1, keepdims=True)
+    return np.stack([forward, np.cross(up, forward), np.broadcast_to(up, forward.shape)], axis=-1)
 
 
 def _dot(a: np.ndarray, b: np.ndarray) -> np.ndarray:
@@ -153,11 +190,12 @@ class Retargeter:
     """
 
     def __init__(self, figure: Figure, skeleton: Skeleton, source: str = "skeleton",
-                 families: dict[str, SkeletonFamily] | None = None) -> None:
-        self.figure, self.skeleton = figure, skeleton
+                 families: dict[str, SkeletonFamily] | None = None, *, free_base: bool = False) -> None:
+        self.figure, self.skeleton, self.free_base = figure, skeleton, free_base
         families = load_families() if families is None else families
         self.family = self._choose_family(figure, skeleton, source, families)
         self._compile()
+        self._compile_world()
         self.previous = np.array(figure.safe_pose, dtype=float)
 
     @staticmethod
@@ -240,6 +278,86 @@ class Retargeter:
         self._skew_i = np.cross(self._e_i[:, None, :], -np.eye(3)[None])  # skew_i @ x = e_i x x
         self._i_cross_j = np.cross(self._e_i, self._e_j)
         self._j_cross_m = np.cross(self._e_j, self._e_m)
+
+    def _compile_world(self) -> None:
+        """Which groups keep world directions: parent link fixed, or turning about one one-servo group on one."""
+        import mujoco
+
+        fig, sk, fam = self.figure, self.skeleton, self.family
+        n_groups = len(fig.groups)
+        self._world = np.zeros(n_groups, dtype=bool)
+        self._turn = np.full(n_groups, -1)  # the servo a parent link turns about, relative to a fixed link
+        if not fig.fixed_links:
+            return
+        model = fig.load_model()
+        fixed = {mujoco.mj_name2id(model, mujoco.mjtObj.mjOBJ_BODY, name) for name in fig.fixed_links}
+        joint_ids = [mujoco.mj_name2id(model, mujoco.mjtObj.mjOBJ_JOINT, s.joint) for s in fig.servos]
+        servos_on = {}
+        for servo, j in enumerate(joint_ids):
+            servos_on.setdefault(int(model.jnt_bodyid[j]), []).append(servo)
+        one_servo = {g.servos[0] for g in fig.groups if len(g.servos) == 1}
+        for g, group in enumerate(fig.groups):
+            body, path = int(model.body_parentid[model.jnt_bodyid[joint_ids[group.servos[0]]]]), []
+            while body not in fixed and body > 0:
+                path = servos_on.get(body, []) + path
+                body = int(model.body_parentid[body])
+            if body in fixed and (not path or (len(path) == 1 and path[0] in one_servo)):
+                self._world[g] = True
+                self._turn[g] = path[0] if path else -1
+        if not self._world.any():
+            return
+        if fam.pelvis is None or fam.up is None or fam.pelvis not in sk.names:
+            raise InputError(fam.path, "pelvis" if fam.up is not None else "up",
+                             f"{fig.name}'s fixed_links need the family's pelvis joint (in the skeleton) and up axis")
+        needed = [sk.index(fam.pelvis)] + [sk.parents[sk.index(g.sources[fam.name][0])] for g in fig.groups]
+        rows = {j: k for k, j in enumerate(dict.fromkeys(needed))}
+        paths = []
+        for j in rows:
+            path = []
+            while j >= 0:
+                path.insert(0, j)
+                j = sk.parents[j]
+            paths.append(path)
+        length = max(len(pth) for pth in paths)
+        self._world_paths = np.array([pth + [len(sk)] * (length - len(pth)) for pth in paths])
+        pelvis = rows[sk.index(fam.pelvis)]
+        self._world_frames = np.array([fam.frame(sk.names[j]) for j in rows])
+        self._world_frames[pelvis] = fam.frame(fam.pelvis)
+        self._pelvis_row = pelvis
+        self._group_rows = np.array([rows[j] for j in needed[1:]])
+        self._turn_axes = fig.axes[np.maximum(self._turn, 0)]
+
+    def source_frames(self, rotations: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+        """Source segments in the heading frame (figure world axes, heading removed), from (..., J, 4).
+
+        Returns the pelvis (..., 3, 3) and each group's parent segment (..., G, 3, 3); figures without
+        fixed links give identities.
+        """
+        rotations = np.asarray(rotations, dtype=float)
+        lead = rotations.shape[:-2]
+        if not self._world.any():
+            eye = np.broadcast_to(np.eye(3), lead + (3, 3))
+            return eye, np.broadcast_to(np.eye(3), lead + (len(self.figure.groups), 3, 3))
+        pad = np.zeros(lead + (1, 4))
+        pad[..., 3] = 1.0
+        mats = _quat_to_matrix(np.concatenate([rotations, pad], axis=-2)[..., self._world_paths, :])
+        world = mats[..., 0, :, :]
+        for k in range(1, mats.shape[-3]):
+            world = world @ mats[..., k, :, :]
+        frames = world @ self._world_frames  # figure axes of each segment, in source world coordinates
+        heading = heading_frames(frames[..., self._pelvis_row, :, :], self.family.up)
+        local = np.swapaxes(heading, -1, -2)[..., None, :, :] @ frames
+        return local[..., self._pelvis_row, :, :], local[..., self._group_rows, :, :]
+
+    def _parent_links(self, pelvis: np.ndarray, angles: np.ndarray | None) -> np.ndarray:
+        """The figure's parent link of each group (..., G, 3, 3): fixed (or the pelvis with a free base),
+        turned by its turning servo's angle (..., n) where it has one."""
+        base = pelvis if self.free_base else np.broadcast_to(np.eye(3), pelvis.shape)
+        links = np.broadcast_to(base[..., None, :, :], base.shape[:-2] + (len(self.figure.groups), 3, 3))
+        if angles is None or not (self._turn >= 0).any():
+            return links
+        turn = np.where(self._turn >= 0, angles[..., np.maximum(self._turn, 0)], 0.0)
+        return links @ _axis_rotations(self._turn_axes, turn)
 
     def _extraction(self, basis: np.ndarray, proper: np.ndarray) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
         """Linear map W (G, 9, 7), offset and first-angle scale: entries of R -> the closed-form Euler terms.
@@ -345,14 +463,35 @@ class Retargeter:
         self.previous = out
         return out.copy()
 
+    def _sequence(self, m: np.ndarray) -> np.ndarray:
+        """Servo angles (F, n) for group rotations (F, G, 3, 3), frame after frame from `previous`."""
+        angles, singular = self._candidates(m)
+        return np.array([self._select(m[f], angles[f], singular[f]) for f in range(len(m))])
+
+    def _run(self, rotations: np.ndarray) -> np.ndarray:
+        """Servo angles (F, n) of postures (F, J, 4): group rotations, kept in the world where the torso is fixed."""
+        m = self.relative(rotations)
+        if not self._world.any():
+            return self._sequence(m)
+        pelvis, parents = self.source_frames(rotations)
+        world = self._world[:, None, None]
+        links = self._parent_links(pelvis, None)
+        m = np.where(world, np.swapaxes(links, -1, -2) @ parents @ m, m)
+        turning = (self._turn >= 0)[:, None, None]
+        if turning.any():  # a turning parent link: its servo's angle comes first (its own group has a fixed parent)
+            start = self.previous.copy()
+            first = self._sequence(m)
+            self.previous = start
+            turns = _axis_rotations(self._turn_axes, first[:, np.maximum(self._turn, 0)])
+            m = np.where(turning, np.swapaxes(turns, -1, -2) @ m, m)
+        return self._sequence(m)
+
     def retarget(self, rotations: np.ndarray) -> np.ndarray:
         """Servo angles (rad, servo order) for one posture's local joint quaternions (J, 4)."""
         rotations = np.asarray(rotations, dtype=float)
         if rotations.shape != (len(self.skeleton), 4) or not np.all(np.isfinite(rotations)):
             raise ValueError(f"expected {len(self.skeleton)} finite quaternions, got shape {rotations.shape}")
-        m = self.relative(rotations)
-        angles, singular = self._candidates(m)
-        return self._select(m, angles, singular)
+        return self._run(rotations[None])[0]
 
     def retarget_motion(self, motion: Motion, start: np.ndarray | None = None) -> np.ndarray:
         """Servo angles (F, n) for every frame of a Motion in order, continuing from `start` (the safe pose)."""
@@ -362,9 +501,7 @@ class Retargeter:
             bad = int(np.argwhere(~np.isfinite(motion.rotations))[0][0])
             raise InputError(motion.source, f"frame {bad}", "posture contains NaN or infinite values")
         self.reset(start)
-        m = self.relative(motion.rotations)
-        angles, singular = self._candidates(m)
-        return np.array([self._select(m[f], angles[f], singular[f]) for f in range(len(motion))])
+        return self._run(motion.rotations)
 
     def pose(self, angles: np.ndarray, rotations: np.ndarray | None = None) -> np.ndarray:
         """The inverse map: local joint quaternions (J, 4) that make the figure take `angles` (servo order).
@@ -376,10 +513,15 @@ class Retargeter:
         q[:, 3] = 1.0
         if rotations is not None:
             q[:] = rotations
-        for g, group in enumerate(self.figure.groups):
-            rel = np.eye(3)
-            for s in group.servos:
-                rel = rel @ _axis_rotation(self.figure.axes[s], float(angles[s]))
+        angles = np.asarray(angles, dtype=float)
+        last = np.where(self._chains < len(self.skeleton), self._chains, -1).max(axis=1)
+        for g in np.argsort(last, kind="stable"):
+            rel = np.eye(3)  # groups in skeleton order: a world-kept group's parent segment is already posed
+            for s in self.figure.groups[g].servos:
+                rel = rel @ _axis_rotations(self.figure.axes[s], angles[s])
+            if self._world[g]:
+                pelvis, parents = self.source_frames(q)
+                rel = parents[g].T @ self._parent_links(pelvis, angles)[g] @ rel
             chain = [j for j in self._chains[g] if j < len(self.skeleton)]
             before = np.eye(3)
             for j in chain[:-1]:
