@@ -51,7 +51,10 @@ def _command_of(argv: Sequence[str]) -> str | None:
 
 def main(argv: list[str] | None = None) -> int:
     argv = sys.argv[1:] if argv is None else argv
-    args = build_parser(_command_of(argv)).parse_args(argv)
+    try:
+        args = build_parser(_command_of(argv)).parse_args(argv)
+    except SystemExit as done:  # --help, --version, or a one-line option error (exit 2)
+        return int(done.code or 0)
     try:
         return int(args._run(args) or 0)
     except InputError as err:

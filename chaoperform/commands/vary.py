@@ -24,6 +24,7 @@ from contextlib import contextmanager
 
 import numpy as np
 
+from chaoperform import bounds
 from chaoperform.chaos.integrate import Sampling
 from chaoperform.chaos.lyapunov import faithful_for, largest_lyapunov
 from chaoperform.chaos.metrics import resemblance
@@ -34,6 +35,7 @@ from chaoperform.chaos.systems import get_system, system_names
 from chaoperform.corpus import options as corpus_options
 from chaoperform.errors import InputError
 from chaoperform.motion.motion import Motion
+from chaoperform.outputs import Outputs
 
 
 PROGRESS_FROM = 20_000  # postures; shorter variations finish before a bar would help
@@ -52,18 +54,18 @@ def configure_variation(parser: argparse.ArgumentParser) -> None:
     amount.add_argument("--perturb", metavar="EPS|a,b,c",
                         help="displacement of x0: one number moves the first coordinate, a,b,c all of them "
                              "(write --perturb=-1e-3,0,0 when a list starts with a minus)")
-    amount.add_argument("--faithful-for", type=float, metavar="K",
+    amount.add_argument("--faithful-for", type=bounds.FAITHFUL_FOR.option, metavar="K",
                         help="choose the displacement so the variation follows the original for about K keyframes")
-    parser.add_argument("--skip", type=int, default=8, metavar="M", help="RK4 steps skipped between keyframes (8)")
-    parser.add_argument("--step", type=float, default=0.01, metavar="H", help="RK4 step (0.01)")
-    parser.add_argument("--transient", type=int, default=1000, metavar="T", help="RK4 steps dropped first (1000)")
+    parser.add_argument("--skip", type=bounds.SKIP.option, default=8, metavar="M", help="RK4 steps skipped between keyframes (8)")
+    parser.add_argument("--step", type=bounds.STEP.option, default=0.01, metavar="H", help="RK4 step (0.01)")
+    parser.add_argument("--transient", type=bounds.TRANSIENT.option, default=1000, metavar="T", help="RK4 steps dropped first (1000)")
 
 
 def configure(parser: argparse.ArgumentParser) -> None:
     parser.add_argument("source", metavar="SOURCE", help="the piece: a .bvh or .poses.json file")
     configure_variation(parser)
-    parser.add_argument("--length", type=int, metavar="N", help="postures to emit (default: number of keyframes)")
-    parser.add_argument("--seed", type=int, default=0, metavar="S", help="seed for baselines and later stages (0)")
+    parser.add_argument("--length", type=bounds.LENGTH.option, metavar="N", help="postures to emit (default: number of keyframes)")
+    parser.add_argument("--seed", type=bounds.SEED.option, default=0, metavar="S", help="seed for baselines and later stages (0)")
     parser.add_argument("--out", required=True, metavar="OUT.json", help="variation record to write")
     parser.add_argument("--bvh", metavar="OUT.bvh", help="also write the variation as a BVH at the source frame rate")
     corpus_options.add_arguments(parser)
@@ -97,6 +99,15 @@ def keyframes_of(spec: str | None, source: str, motion: Motion) -> tuple[str, np
 
     spec = spec or ("all" if source.lower().endswith(".poses.json") else "auto")
     return spec, select_keyframes(motion, spec)
+
+
+def check_steps(args: argparse.Namespace, keyframes: int, length: int) -> None:
+    """Refuse options that would integrate more than bounds.MAX_RK4_STEPS (a run of hours)."""
+    total = args.transient + (keyframes + length) * (args.skip + 1)
+    if total > bounds.MAX_RK4_STEPS:
+        raise InputError("--length", None, f"{length} postures of {keyframes} keyframes at --skip {args.skip} and "
+                         f"--transient {args.transient} need {total:.3g} RK4 steps; at most "
+                         f"{bounds.MAX_RK4_STEPS:.3g} (lower --length, --skip or --transient)")
 
 
 def make_partition(args: argparse.Namespace, n: int) -> AttractorPartition:
@@ -164,11 +175,11 @@ def run(args: argparse.Namespace) -> int:
     from chaoperform.motion.bvh import write_bvh
     from chaoperform.motion.io import load_motion
 
+    outputs = Outputs(("--out", args.out), ("--bvh", args.bvh))
     motion = load_motion(args.source)
     spec, frames = keyframes_of(args.keyframes, args.source, motion)
     length = len(frames) if args.length is None else args.length
-    if length <= 0:
-        raise InputError("--length", None, f"must be at least 1 posture, got {length}")
+    check_steps(args, len(frames), length)
     partition = make_partition(args, len(frames))
     stream, parameters = make_stream(args, partition)
     with progress_bar(length, "varying") as progress:
@@ -177,9 +188,11 @@ def run(args: argparse.Namespace) -> int:
               "frame_time": motion.frame_time}
     record = build_record(source, {**parameters, "length": length, "seed": args.seed}, indices)
     record = corpus_options.smooth_from_args(record, motion, args)
-    save_record(record, args.out)
-    if args.bvh:
-        write_bvh(corpus_render(motion, record) if "smoothing" in record else render(motion, record), args.bvh)
+    with outputs:
+        outputs.write("--out", lambda path: save_record(record, path))
+        if args.bvh:
+            played = corpus_render(motion, record) if "smoothing" in record else render(motion, record)
+            outputs.write("--bvh", lambda path: write_bvh(played, path))
     m = resemblance(indices.tolist(), len(frames))
     head = min(length, len(frames))
     departs = np.flatnonzero(indices[:head] != np.arange(head))
