@@ -4,7 +4,12 @@ Pings every id (or the ones given with --ids) with a short timeout and prints th
 after wiring a chain, to check ids before writing a figure file, or to find a servo that stopped answering.
 Nothing is written to the servos.
 
+With a FIGURE, the bus kind, protocol, port, baud rate and ids come from it (options override them), and the
+figure's servos that did not answer are named. With nothing found it says what to try next and exits 1.
+
 Examples:
+  chaoperform scan marionette
+  chaoperform scan marionette --port /dev/ttyUSB0 --baud all
   chaoperform scan --bus dynamixel --port /dev/ttyUSB0
   chaoperform scan --bus dynamixel --port /dev/ttyUSB0 --baud 57600 --protocol 1 --ids 1-20
   chaoperform scan --bus dynamixel --port /dev/ttyUSB0 --baud all --ids 1      # a new servo at any baud
@@ -17,6 +22,7 @@ from __future__ import annotations
 import argparse
 import json
 import sys
+from dataclasses import dataclass
 
 from rich.console import Console
 from rich.table import Table
@@ -47,17 +53,59 @@ def parse_ids(text: str, kind: str) -> list[int]:
 
 
 def configure(parser: argparse.ArgumentParser) -> None:
-    parser.add_argument("--bus", required=True, choices=sorted(ID_RANGE), help="servo family")
-    parser.add_argument("--port", required=True, help="serial port, e.g. /dev/ttyUSB0 (or an emulator's pty)")
-    parser.add_argument("--baud", default="1000000",
-                        help="baud rate, a comma-separated list, or all (factory defaults first); default 1000000")
-    parser.add_argument("--protocol", type=float, default=2.0, choices=(1.0, 2.0),
-                        help="Dynamixel protocol: 2 (X series, default) or 1 (AX/MX)")
-    parser.add_argument("--model", help="Feetech series model used for decoding (default STS3215)")
-    parser.add_argument("--ids", help="ids to ping, e.g. 1-20 (default: all)")
+    parser.add_argument("figure", nargs="?", metavar="FIGURE",
+                        help="figure name or path: bus kind, protocol, port, baud and ids from it")
+    parser.add_argument("--bus", choices=sorted(ID_RANGE), help="servo family (default: the figure's)")
+    parser.add_argument("--port", help="serial port, e.g. /dev/ttyUSB0 or an emulator's pty (default: the figure's)")
+    parser.add_argument("--baud", help="baud rate, a comma-separated list, or all (factory defaults first); "
+                        "default: the figure's, else 1000000")
+    parser.add_argument("--protocol", type=float, choices=(1.0, 2.0),
+                        help="Dynamixel protocol: 2 (X series) or 1 (AX/MX); default: the figure's, else 2")
+    parser.add_argument("--model", help="Feetech series model used for decoding (default: the figure's, else STS3215)")
+    parser.add_argument("--ids", help="ids to ping, e.g. 1-20 (default: the figure's, else all)")
     parser.add_argument("--timeout", type=float, default=10.0, metavar="MS",
                         help="wait this long for each id's reply (default 10 ms; more for slow adapters)")
     parser.add_argument("--json", action="store_true", help="print a JSON list instead of a table")
+
+
+@dataclass(frozen=True)
+class Target:
+    """What to scan: bus kind, port, baud rates, ids, driver options, and the figure's servos by id."""
+
+    kind: str
+    port: str
+    bauds: list[int]
+    ids: list[int]
+    options: dict[str, object]
+    expected: dict[int, str]
+
+
+def target(args: argparse.Namespace) -> Target:
+    """The options, with the figure's bus, port, baud, protocol, model and ids where they are not given."""
+    expected: dict[int, str] = {}
+    kind, port, baud, protocol, model = args.bus, args.port, args.baud, args.protocol, args.model
+    if args.figure:
+        from chaoperform.figure.definition import load_figure
+
+        figure = load_figure(args.figure)
+        if figure.bus.kind not in ID_RANGE:
+            raise InputError(figure.path, "bus.kind", f"{figure.bus.kind!r} has no serial bus to scan")
+        expected = {s.id: s.name for s in figure.servos}
+        kind = kind or figure.bus.kind
+        port = port or figure.bus.port
+        baud = baud or str(figure.bus.baud)
+        protocol = protocol or (figure.bus.protocol if kind == "dynamixel" else None)
+        model = model or (figure.bus.model if kind == "feetech" else None)
+    if kind is None or port is None:
+        raise InputError("scan", None, "give a FIGURE, or --bus and --port")
+    low, high = ID_RANGE[kind]
+    ids = parse_ids(args.ids, kind) if args.ids else sorted(expected) or list(range(low, high + 1))
+    options: dict[str, object] = {"scan_timeout_ms": args.timeout}
+    if kind == "dynamixel":
+        options["protocol"] = protocol or 2.0
+    if model:
+        options["model"] = model
+    return Target(kind, port, parse_bauds(baud or "1000000", kind), ids, options, expected)
 
 
 def parse_bauds(text: str, kind: str) -> list[int]:
@@ -70,33 +118,41 @@ def parse_bauds(text: str, kind: str) -> list[int]:
         raise InputError("--baud", None, f"{text!r}: expected a baud rate, a comma-separated list, or all") from None
 
 
+NEXT_STEPS = ("Try: other baud rates (--baud all; new servos ship at their factory rate), "
+              "the servos' power supply (a USB adapter does not power them), the wiring (data line, ground, "
+              "connector orientation, one chain), the port (chaoperform find-port)")
+
+
 def run(args: argparse.Namespace) -> int:
-    ids = parse_ids(args.ids, args.bus) if args.ids else list(range(ID_RANGE[args.bus][0], ID_RANGE[args.bus][1] + 1))
-    bauds = parse_bauds(args.baud, args.bus)
-    options: dict[str, object] = {"scan_timeout_ms": args.timeout}
-    if args.bus == "dynamixel":
-        options["protocol"] = args.protocol
-    if args.model:
-        options["model"] = args.model
+    scan = target(args)
     console = Console(stderr=True)
     rows = []
     try:
-        for baud in bauds:
-            with open_bus(args.bus, None, args.port, baud, **options) as bus:
-                with console.status(f"pinging {len(ids)} id(s) on {args.port} at {baud} baud", spinner="dots"):
-                    found = bus.scan(ids)
+        for baud in scan.bauds:
+            with open_bus(scan.kind, None, scan.port, baud, **scan.options) as bus:
+                with console.status(f"pinging {len(scan.ids)} id(s) on {scan.port} at {baud} baud", spinner="dots"):
+                    found = bus.scan(scan.ids)
             rows += [{"id": s.id, "model": s.model, "model_name": s.model_name, "firmware": s.firmware, "baud": baud}
                      for s in found]
     except BusError as err:
         print(f"chaoperform scan: {type(err).__name__}: {err}", file=sys.stderr)
         return 1
+    answered = {row["id"] for row in rows}
+    missing = [f"{name} (id {i})" for i, name in sorted(scan.expected.items()) if i not in answered]
     if args.json:
         print(json.dumps(rows))
-        return 0
-    table = Table(title=f"{args.bus} servos on {args.port}")
-    for column in ("id", "model", "model name", "firmware", "baud"):
-        table.add_column(column)
-    for row in rows:
-        table.add_row(*(str(row[k]) for k in ("id", "model", "model_name", "firmware", "baud")))
-    Console().print(table if rows else f"no servo answered on {args.port} at {', '.join(map(str, bauds))} baud")
+    elif rows:
+        table = Table(title=f"{scan.kind} servos on {scan.port}")
+        for column in ("id", "servo", "model", "model name", "firmware", "baud"):
+            table.add_column(column)
+        for row in rows:
+            table.add_row(str(row["id"]), scan.expected.get(row["id"], "-"),
+                          *(str(row[k]) for k in ("model", "model_name", "firmware", "baud")))
+        Console().print(table)
+    if rows and missing:
+        print(f"{len(missing)} of the figure's servos did not answer: {', '.join(missing)}", file=sys.stderr)
+    if not rows:
+        print(f"no servo answered on {scan.port} at {', '.join(map(str, scan.bauds))} baud. {NEXT_STEPS}",
+              file=sys.stderr)
+        return 1
     return 0
