@@ -98,8 +98,9 @@ def _validate_posture(entry: Any, n: int, source: str, where: str) -> None:
         _require(entry.get("inserted") is True, source, f"{where}.inserted",
                  "a posture without source_index must be an inserted one (inserted: true)")
         corpus = entry.get("corpus")
-        _require(isinstance(corpus, dict) and isinstance(corpus.get("file"), str) and _index(corpus.get("frame")),
-                 source, f"{where}.corpus", "must be {file, frame}")
+        _require(isinstance(entry.get("joints"), dict) or (isinstance(corpus, dict)
+                 and isinstance(corpus.get("file"), str) and _index(corpus.get("frame"))),
+                 source, f"{where}.corpus", "must be {file, frame} (or per-joint sources under joints)")
         _require(entry.get("method") in METHODS, source, f"{where}.method", f"must be one of {', '.join(METHODS)}")
         _require(entry.get("status") in STATUSES, source, f"{where}.status",
                  f"must be one of {', '.join(STATUSES)}")

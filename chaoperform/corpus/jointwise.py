@@ -15,14 +15,18 @@ graph, holds included (a joint often rests while its parent moves). Tables, n = 
 
 each a distribution summing to 1. A bridge of L steps from posture A to B: the pelvis's most
 probable L-step state path (Viterbi, exact endpoints), then each child's given its parent's chosen
-transitions, root down. L is the least number of steps in which every joint can reach its target
-(boolean powers of each joint's succession graph); its log-likelihood is the sum of the
-log-probabilities used.
+transitions, root down. A joint shows keyframe A's own rotation until it leaves A's state and
+keyframe B's once it has reached B's for good, its state's exemplar rotation (a real corpus frame)
+in between; a step whose shown change exceeds the joint's largest one-beat change in the corpus is
+excluded from the search. L runs from the least number of steps in which every joint can reach its
+target (boolean powers of each joint's succession graph) upwards; its log-likelihood is the sum of
+the log-probabilities used.
 """
 
 from __future__ import annotations
 
 from collections import deque
+from collections.abc import Iterator
 from dataclasses import dataclass
 
 import numpy as np
@@ -38,6 +42,7 @@ from chaoperform.motion.skeleton import Skeleton
 
 
 MODELLED_FRACTION = 0.02
+ANGLE_TOLERANCE = 1e-6  # rad: rounding slack on the one-beat bound
 
 
 def modelled_joints(weights: np.ndarray) -> np.ndarray:
@@ -89,13 +94,15 @@ class JointTables:
     """Per-joint states and transition counts: the cacheable part of the joint-wise model.
 
     centers[j]: (S_j, 4) state quaternions (empty for unmodelled joints);
-    rows (T, 6) int: joint, parent_from, parent_to, from, to, count (parent_* = -1 for the pelvis).
+    rows (T, 6) int: joint, parent_from, parent_to, from, to, count (parent_* = -1 for the pelvis);
+    leaders[j]: (S_j, 2) corpus file index and frame whose joint j is that state's quaternion.
     """
 
     order: list[int]
     up: np.ndarray
     centers: list[np.ndarray]
     rows: np.ndarray
+    leaders: list[np.ndarray]
 
 
 def cover(q: np.ndarray, threshold_deg: float) -> tuple[np.ndarray, np.ndarray]:
@@ -122,9 +129,13 @@ def fit_tables(feats: np.ndarray, weights: np.ndarray, skeleton: Skeleton, bound
     order, up = body_tree(skeleton, modelled_joints(weights))
     labels = np.full(feats.shape[:2], -1, dtype=np.int64)
     centers: list[np.ndarray] = [np.zeros((0, 4)) for _ in range(len(skeleton))]
+    leaders: list[np.ndarray] = [np.zeros((0, 2), np.int64) for _ in range(len(skeleton))]
+    starts = np.array([b[0] for b in bounds])
     for j in order:
         ex, labels[:, j] = cover(feats[:, j], threshold_deg)
         centers[j] = feats[ex, j]
+        file = np.searchsorted(starts, ex, side="right") - 1
+        leaders[j] = np.column_stack([file, ex - starts[file]])
     rows = []
     for j in order:
         src, dst, _ = successions(labels[:, j], bounds, steps)
@@ -139,12 +150,20 @@ def fit_tables(feats: np.ndarray, weights: np.ndarray, skeleton: Skeleton, bound
         rest, src_u = np.divmod(rest, n)
         pi, pj = np.divmod(rest, m)
         rows.append(np.column_stack([np.full(len(uniq), j), pi - 1, pj - 1, src_u, dst_u, cnt]))
-    return JointTables(order, up, centers, np.concatenate(rows).astype(np.int64))
+    return JointTables(order, up, centers, np.concatenate(rows).astype(np.int64), leaders)
+
+
+START, END = -1, -2  # JointBridge.source codes: the joint shows keyframe A's (B's) own rotation
 
 
 @dataclass
 class JointBridge:
-    states: np.ndarray  # (L + 1, J) state per step and joint (-1 unmodelled), endpoints included
+    """states (L + 1, J): state per step and joint (-1 unmodelled), endpoints included; feats (L + 1, J, 4):
+    the rotation each modelled joint shows; source (L + 1, J): the state whose exemplar it shows, or START/END."""
+
+    states: np.ndarray
+    feats: np.ndarray
+    source: np.ndarray
     log_likelihood: float
 
 
@@ -207,28 +226,64 @@ class JointModel:
             powers.append((powers[-1].astype(np.int32) @ adjacency) > 0)
         return powers[steps]
 
-    def bridge(self, a: np.ndarray, b: np.ndarray, max_steps: int) -> JointBridge | None:
-        """Most probable per-joint paths from states a to b (each (J,)), in L <= max_steps steps; None if none."""
+    def bridges(self, a: np.ndarray, b: np.ndarray, max_steps: int, start: np.ndarray, end: np.ndarray,
+                limit: np.ndarray) -> Iterator[JointBridge]:
+        """Most probable per-joint paths from states a to b (each (J,)), shortest first, L <= max_steps.
+
+        start, end: (J, 4) features of the two keyframes; limit (J,): each joint's largest one-beat change (rad)."""
         need = max(self.hops[j][a[j], b[j]] for j in self.order)
         if not need <= max_steps:  # some joint cannot get there (inf) or not in time
-            return None
+            return
         for steps in range(max(1, int(need)), max_steps + 1):
             if all(self._reachable(j, steps)[a[j], b[j]] for j in self.order):
-                return self._bridge(a, b, steps)
-        return None
+                found = self._bridge(a, b, steps, start, end, limit)
+                if found is not None:
+                    yield found
 
-    def _bridge(self, a: np.ndarray, b: np.ndarray, steps: int) -> JointBridge:
+    def _bridge(self, a: np.ndarray, b: np.ndarray, steps: int, start: np.ndarray, end: np.ndarray,
+                limit: np.ndarray) -> JointBridge | None:
         out = np.full((steps + 1, len(a)), -1)
+        feats = np.repeat(start[None], steps + 1, axis=0)
+        source = np.full((steps + 1, len(a)), START)
         total = 0.0
         for j in self.order:
             d = self.hops[j]
             cand = np.flatnonzero(d[a[j]] + d[:, b[j]] <= steps)
             parent = out[:, self.up[j]] if self.up[j] >= 0 else None
-            out[:, j], score = self._viterbi(j, cand, int(a[j]), int(b[j]), steps, parent)
+            mask = self._within_limit(j, cand, int(a[j]), int(b[j]), start[j], end[j], limit[j])
+            out[:, j], score = self._viterbi(j, cand, int(a[j]), int(b[j]), steps, parent, mask)
+            if not np.isfinite(score):
+                return None
             total += score
-        return JointBridge(out, total)
+            feats[:, j], source[:, j] = self._shown(j, out[:, j], start[j], end[j])
+        return JointBridge(out, feats, source, total)
 
-    def _viterbi(self, j: int, cand: np.ndarray, a: int, b: int, steps: int, parent: np.ndarray | None):
+    def _within_limit(self, j: int, cand: np.ndarray, a: int, b: int, start: np.ndarray, end: np.ndarray,
+                      limit: float) -> np.ndarray:
+        """(C, C) bool: a step between candidate states whose shown change stays within ``limit``."""
+        c = self.tables.centers[j][cand]
+        shown_from, shown_to = c.copy(), c.copy()
+        shown_from[cand == a] = start  # leaving A's state, the joint shows keyframe A's rotation
+        shown_to[cand == b] = end      # arriving in B's state, keyframe B's
+        ok = 2.0 * np.arccos(np.clip(np.abs(shown_from @ shown_to.T), 0.0, 1.0)) <= limit + ANGLE_TOLERANCE
+        ok[cand == a, cand == a] = True  # holding A's rotation changes nothing
+        return ok
+
+    def _shown(self, j: int, path: np.ndarray, start: np.ndarray, end: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+        """Rotation (L + 1, 4) joint j shows along its state path, and its source per step."""
+        feats = self.tables.centers[j][path]
+        source = path.copy()
+        left = np.flatnonzero(path != path[0])
+        first_move = left[0] if left.size else len(path)
+        feats[:first_move], source[:first_move] = start, START
+        stay = np.flatnonzero(path != path[-1])
+        arrived = stay[-1] + 1 if stay.size else 0
+        arrival = min(max(arrived, first_move), len(path) - 1)
+        feats[arrival:], source[arrival:] = end, END
+        return feats, source
+
+    def _viterbi(self, j: int, cand: np.ndarray, a: int, b: int, steps: int, parent: np.ndarray | None,
+                 mask: np.ndarray):
         pos = np.full(len(self.base[j]), -1)
         pos[cand] = np.arange(len(cand))
         base = self.base[j][np.ix_(cand, cand)]
@@ -246,7 +301,7 @@ class JointModel:
                     if keep.any():
                         trans = base.copy()
                         trans[rows[keep]] = hit[1][keep][:, cand]
-            total = score[:, None] + trans
+            total = score[:, None] + np.where(mask, trans, -np.inf)
             back[t] = np.argmax(total, axis=0)
             score = total[back[t], cols]
         path = [pos[b]]

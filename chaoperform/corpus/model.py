@@ -9,6 +9,7 @@ from dataclasses import dataclass
 import networkx as nx
 import numpy as np
 
+from chaoperform.corpus.calibration import beat_jumps, calibrate, joint_jump_max
 from chaoperform.corpus.discretise import Discretiser
 from chaoperform.corpus.discretise.cluster import AUTO_CONNECTED
 from chaoperform.corpus.graph import PostureGraph, count_graph, successions
@@ -18,7 +19,7 @@ from chaoperform.corpus.posture import features, joint_weights, nearest
 from chaoperform.corpus.sources import Corpus, frames_of
 from chaoperform.errors import InputError
 
-MODEL_FORMAT = "chaoperform.corpus-model/1"
+MODEL_FORMAT = "chaoperform.corpus-model/2"
 
 
 @dataclass
@@ -35,6 +36,7 @@ class CorpusModel:
     ex_trans: np.ndarray       # (S, J, 3) exemplar local translations
     edges: dict                # u, v, counts (E, G), holds (S, G)
     tables: JointTables
+    joint_jump: np.ndarray     # (J,) largest one-beat change of each joint's feature rotation (rad)
 
     def posture_graph(self, genre_weights: list[float] | None = None) -> PostureGraph:
         """The networkx posture graph under a genre mix (default: the weights the corpus was given)."""
@@ -59,6 +61,8 @@ class CorpusModel:
             "ex_trans": self.ex_trans, **{f"edge_{k}": v for k, v in self.edges.items()},
             "jt_order": np.array(t.order), "jt_up": t.up, "jt_sizes": sizes,
             "jt_centers": np.concatenate(t.centers) if sizes.sum() else np.zeros((0, 4)), "jt_rows": t.rows,
+            "jt_leaders": np.concatenate(t.leaders) if sizes.sum() else np.zeros((0, 2), np.int64),
+            "joint_jump": self.joint_jump,
         }
 
     @classmethod
@@ -67,12 +71,14 @@ class CorpusModel:
         if meta.get("format") != MODEL_FORMAT:
             raise ValueError(f"format {meta.get('format')!r}")
         cuts = np.cumsum(a["jt_sizes"])[:-1]
-        tables = JointTables([int(j) for j in a["jt_order"]], a["jt_up"], np.split(a["jt_centers"], cuts), a["jt_rows"])
+        tables = JointTables([int(j) for j in a["jt_order"]], a["jt_up"], np.split(a["jt_centers"], cuts), a["jt_rows"],
+                             np.split(a["jt_leaders"], cuts))
         s, j = a["centers"].shape[:2]
         model = cls(meta, a["weights"], a["centers"], a["ex_file"], a["ex_frame"], a["ex_feats"], a["ex_rot"],
-                    a["ex_trans"], {k: a[f"edge_{k}"] for k in ("u", "v", "counts", "holds")}, tables)
+                    a["ex_trans"], {k: a[f"edge_{k}"] for k in ("u", "v", "counts", "holds")}, tables, a["joint_jump"])
         shapes_ok = (len(model.weights) == j == len(meta["skeleton"]) and model.ex_rot.shape == (s, j, 4)
                      and model.ex_trans.shape == (s, j, 3) and len(model.ex_file) == len(model.ex_frame) == s
+                     and model.joint_jump.shape == (j,)
                      and model.edges["holds"].shape[0] == s and len(tables.centers) == j
                      and (len(model.edges["u"]) == 0 or max(model.edges["u"].max(), model.edges["v"].max()) < s))
         if not shapes_ok:
@@ -120,6 +126,8 @@ def build_model(corpus: Corpus, discretiser: Discretiser, step_s: float,
             mid = (lo + hi) // 2
             lo, hi = (lo, mid) if fit(mid)[2] >= AUTO_CONNECTED else (mid + 1, hi)
         chosen = lo
+        while chosen < len(ladder) - 1 and fit(chosen)[2] < AUTO_CONNECTED:  # connectivity need not be monotone
+            chosen += 1
         symbols, graph, connected = graph_of(ladder[chosen].relabel(feats, weights, fit(chosen)[0]))
     else:
         symbols, graph, connected = graph_of(discretiser.fit(feats, weights, skel))
@@ -138,12 +146,13 @@ def build_model(corpus: Corpus, discretiser: Discretiser, step_s: float,
                                             "auto": len(ladder) > 1}, "joint_threshold_deg": joint_threshold_deg,
         "skeleton": list(skel.names), "frames": int(len(feats)), "state_names": symbols.names,
         "corpus_nll": corpus_nll(graph, symbols.labels, bounds, steps),
+        "calibration": calibrate(beat_jumps(feats, weights, bounds, steps), corpus.files).to_json(),
     }
     meta["discretisation"].pop("content", None)
     tables = fit_tables(feats, weights, skel, bounds, steps, joint_threshold_deg)
     edges = {"u": graph.u, "v": graph.v, "counts": graph.counts, "holds": graph.holds}
     return CorpusModel(meta, weights, symbols.centers, file_of[ex], frame_of[ex], feats[ex], rot, trans,
-                       edges, tables)
+                       edges, tables, joint_jump_max(feats, bounds, steps))
 
 
 def connected_fraction(graph: PostureGraph, members: np.ndarray) -> float:

@@ -17,7 +17,7 @@ if TYPE_CHECKING:
 # The choices and defaults live here so that building the CLI parser imports nothing heavy.
 METHODS = ("path", "jointwise")
 WEIGHTS = ("none", "nll")
-FALLBACKS = ("hold", "slerp")
+FALLBACKS = ("slerp", "hold")
 KINDS = ("cluster", "exact", "library")
 DEFAULT_JOINT_THRESHOLD_DEG = 15.0
 
@@ -35,7 +35,8 @@ def add_arguments(parser: argparse.ArgumentParser, required: bool = False) -> No
                    help="0: always the best path; T > 0: draw among the k best, p ~ exp(-(cost - best)/T)")
     g.add_argument("--k-paths", type=int, default=5, metavar="K", help="paths drawn among when T > 0 (5)")
     g.add_argument("--max-bridge", type=int, default=8, metavar="N", help="most postures inserted per transition (8)")
-    g.add_argument("--fallback", choices=FALLBACKS, default="hold", help="when no bridge exists (hold)")
+    g.add_argument("--fallback", choices=FALLBACKS, default="slerp",
+                   help="when no bridge exists, within the beat: slerp (default) or hold half of it, then move")
     g.add_argument("--discretise", choices=KINDS, default="cluster",
                    help="postures as clusters (default), exact symbols, or a --library of named postures")
     g.add_argument("--threshold", type=_threshold, default=None, metavar="DEG|auto",
@@ -137,7 +138,8 @@ def smoother_from_args(args: argparse.Namespace, source: Motion, record: dict) -
         "joint_map": args.joint_map, "method": options.method, "weights": options.weights,
         "temperature": options.temperature, "k_paths": options.k, "seed": options.seed,
         "max_bridge": options.max_bridge, "fallback": options.fallback, "match_limit_deg": options.match_limit_deg,
-        "discretisation": model.meta["discretisation"], "joint_threshold_deg": model.meta["joint_threshold_deg"],
+        "discretisation": model.meta["discretisation"], "calibration": model.meta["calibration"],
+        "joint_threshold_deg": model.meta["joint_threshold_deg"],
         "step_s": step, "corpus_frames": model.meta["frames"],
         "graph": {"states": smoother.graph.graph.number_of_nodes(), "edges": smoother.graph.graph.number_of_edges()},
         "cached": cached,
@@ -154,7 +156,12 @@ def smooth_from_args(record: dict, source: Motion, args: argparse.Namespace) -> 
     smoother, settings = smoother_from_args(args, source, record)
     smoothed = smooth_record(record, smoother, source.skeleton, source.positions is not None, settings)
     m = smoothed["smoothing"]["metrics"]
-    print(f"smoothing: {m['transitions']} transitions, legal {m['legal_before']:.3f} -> {m['legal_after']:.3f}, "
+    cal = settings["calibration"]
+    print(f"calibration: radius {settings['discretisation'].get('threshold_deg')} deg, one-beat jump "
+          f"{cal['jump_deg']:.1f} deg (corpus q{cal['quantile']:g}); held out: "
+          + ", ".join(f"{h['take']} {h['legal']:.3f}" for h in cal["held_out"]), file=sys.stderr)
+    print(f"smoothing: {m['transitions']} transitions, original legal {m['original_legal']:.3f}, "
+          f"variation legal {m['legal_before']:.3f} -> {m['legal_after']:.3f}, "
           f"{m['insertions']} postures inserted in {m['bridges']} bridges, {m['flagged']} flagged "
           f"({settings['graph']['states']} corpus states{', cached' if settings['cached'] else ''})", file=sys.stderr)
     return smoothed

@@ -1,20 +1,35 @@
 """A smoothed (and edited) variation as motion: keyframes and inserted corpus postures in record order,
-one keyframe period apart, slerped between. Discarded insertions are left out; a transition that
-fell back to "hold" holds the posture before it for one extra period."""
+one keyframe period apart, slerped between. Discarded postures are left out. A transition that fell
+back to "hold" keeps its beat: the posture before it is held for the first half, the move takes the
+second half (a fallback never stretches the piece)."""
 
 from __future__ import annotations
 
-from dataclasses import replace
+from collections.abc import Callable
+from dataclasses import dataclass, replace
 
 import numpy as np
 
 from chaoperform.errors import InputError
-from chaoperform.motion.motion import Motion, interpolate
-from chaoperform.motion.quaternion import hemisphere_align
+from chaoperform.motion.motion import Motion
+from chaoperform.motion.quaternion import hemisphere_align, slerp
+
+Resolver = Callable[[dict, str], "tuple[np.ndarray, np.ndarray]"]
+
+
+@dataclass
+class Played:
+    """The postures a performance plays: rotations (K, J, 4), translations (K, J, 3), beats (K,) from the
+    previous posture (the first is unused) and inserted (K,) (corpus postures, and holds after them)."""
+
+    rotations: np.ndarray
+    translations: np.ndarray
+    beats: np.ndarray
+    inserted: np.ndarray
 
 
 def playable(record: dict) -> list[dict]:
-    """The posture entries a performance plays, in order (discarded insertions dropped)."""
+    """The posture entries a performance plays, in order (discarded ones dropped)."""
     return [p for p in record["postures"] if p.get("status") != "discarded"]
 
 
@@ -35,31 +50,48 @@ def posture_arrays(entry: dict, source: Motion, where: str) -> tuple[np.ndarray,
     return rot, trans
 
 
-def key_motion(source: Motion, record: dict) -> Motion:
-    """One posture per played entry (plus holds), as a Motion on the source skeleton."""
+def played(source: Motion, record: dict, resolve: Resolver | None = None) -> Played:
+    """The played postures of ``record`` on ``source``'s skeleton. ``resolve(entry, where)`` gives an
+    inserted entry without a stored posture (default: an error naming the entry)."""
     frames = np.asarray(record["source"]["keyframe_frames"])
     all_trans = source.local_translations()
-    rots, trans = [], []
+    rots, trans, beats, inserted = [], [], [], []
     for n, entry in enumerate(playable(record)):
+        where = f"postures[{n}]"
         if entry.get("source_index") is not None:
             f = frames[entry["source_index"]]
             r, t = source.rotations[f], all_trans[f]
+        elif "posture" in entry or resolve is None:
+            r, t = posture_arrays(entry, source, where)
         else:
-            r, t = posture_arrays(entry, source, f"postures[{n}]")
+            r, t = resolve(entry, where)
+        beat = 1.0
         if entry.get("abrupt", {}).get("fallback") == "hold" and rots:
             rots.append(rots[-1])
             trans.append(trans[-1])
+            inserted.append(inserted[-1])
+            beats.append(0.5)
+            beat = 0.5
         rots.append(r)
         trans.append(t)
-    trans_arr = np.array(trans)
-    root = source.skeleton.roots[0]
-    return replace(source, rotations=hemisphere_align(np.array(rots)), root_positions=trans_arr[:, root].copy(),
-                   positions=trans_arr if source.positions is not None else None)
+        beats.append(beat)
+        inserted.append(entry.get("source_index") is None)
+    return Played(hemisphere_align(np.array(rots)), np.array(trans), np.array(beats), np.array(inserted))
 
 
 def render(source: Motion, record: dict) -> Motion:
-    """The played sequence at the source frame rate, each step one median keyframe spacing."""
+    """The played sequence at the source frame rate, one beat = one median keyframe spacing."""
     frames = np.asarray(record["source"]["keyframe_frames"])
     steps = max(1, int(round(float(np.median(np.diff(frames))))))
-    keys = key_motion(source, record)
-    return interpolate(keys, np.arange(len(keys)), steps)
+    keys = played(source, record)
+    times = np.concatenate([[0.0], np.cumsum(keys.beats[1:])])
+    t = np.arange(int(round(times[-1] * steps)) + 1) / steps
+    k0 = np.clip(np.searchsorted(times, t, side="right") - 1, 0, max(len(times) - 2, 0))
+    k1 = np.minimum(k0 + 1, len(times) - 1)
+    span = np.where(k1 > k0, times[k1] - times[k0], 1.0)
+    u = np.clip((t - times[k0]) / span, 0.0, 1.0)
+    rot = slerp(keys.rotations[k0], keys.rotations[k1], u[:, None])
+    trans = keys.translations[k0] + (keys.translations[k1] - keys.translations[k0]) * u[:, None, None]
+    root = source.skeleton.roots[0]
+    return replace(source, rotations=hemisphere_align(rot), root_positions=trans[:, root].copy(),
+                   positions=trans if source.positions is not None else None)

@@ -1,18 +1,23 @@
 """The Smoother: judges each transition of a variation against the corpus and bridges abrupt ones.
 
 One transition at a time (the live runtime calls ``bridge(prev, next)`` per beat): keyframes prev and
-next are matched to their nearest corpus states; the transition is legal when both are one state or
-a corpus edge apart (and, with a speed check, when the figure can make it in one period). Otherwise:
+next are matched to their nearest corpus states; the transition is legal when its distance D is within
+what the corpus itself moves in one beat (the calibrated jump, see calibration.py), or when both are one
+state or a corpus edge apart (and, with a speed check, when the figure can make it in one period). Otherwise:
 
 - method "path": the least-cost corpus path between the two states, by bidirectional Dijkstra,
   costs in hops (--weights none) or -log-likelihood (--weights nll, see graph.py). With a
   temperature T > 0, one of the k best simple paths is drawn with probability ~ exp(-(cost - best)/T)
   from the Smoother's seeded generator (same seed, same calls: same show).
-- method "jointwise": per-joint chains conditioned on the parent's transition (see jointwise.py).
+- method "jointwise": per-joint chains conditioned on the parent's transition (see jointwise.py); every
+  step of its bridges turns each joint by no more than that joint's largest one-beat change in the corpus.
 
-A bridge has at most ``max_bridge`` inserted postures. When none exists the transition is flagged
-with its reason and falls back: "hold" (no posture inserted; a runtime holds the previous posture a
-beat before moving) or "slerp" (plain interpolation); never silently.
+A bridge spreads a jump of D over the beats it adds, so it needs about D / jump - 1 postures (jump: the
+calibrated one-beat jump); it may insert ceil(D / jump) + 1 of them, and never more than ``max_bridge``,
+so a near-legal move of the original is not detoured through many beats. When none exists the transition is flagged
+with its reason and falls back, within its own beat (a fallback never adds a beat): "slerp" (the
+default: plain interpolation) or "hold" (the previous posture held for the first half of the beat,
+the move made in the second half); never silently.
 """
 
 from __future__ import annotations
@@ -24,13 +29,15 @@ from itertools import islice
 import networkx as nx
 import numpy as np
 
+from chaoperform.corpus.jointwise import ANGLE_TOLERANCE, START, JointBridge
 from chaoperform.corpus.legality import SpeedCheck
 from chaoperform.corpus.model import CorpusModel
 from chaoperform.corpus.options import FALLBACKS, METHODS, WEIGHTS
 from chaoperform.corpus.placement import Placement
-from chaoperform.corpus.posture import features, nearest
+from chaoperform.corpus.posture import distance, features, nearest
 from chaoperform.errors import InputError
 from chaoperform.motion.motion import Motion
+from chaoperform.motion.quaternion import angle_between, slerp
 
 
 
@@ -42,7 +49,7 @@ class Options:
     k: int = 5
     max_bridge: int = 8
     seed: int = 0
-    fallback: str = "hold"
+    fallback: str = "slerp"
     match_limit_deg: float = 45.0
 
     def __post_init__(self) -> None:
@@ -69,7 +76,8 @@ class BridgePosture:
     frame: int
     method: str
     state: int
-    distance_deg: float = 0.0  # joint-wise: how far the composed posture is from that corpus frame
+    distance_deg: float = 0.0  # joint-wise: D (deg) from the composed posture to that, its nearest, corpus frame
+    joints: dict[str, dict] | None = None  # joint-wise: where each joint's rotation came from
 
 
 @dataclass
@@ -103,8 +111,12 @@ class Smoother:
         self.states, dist = nearest(self.key_feats, model.centers, model.weights)
         self.match_deg = np.degrees(dist)
         self.placement = Placement(source, frames)
+        self.names = source.skeleton.names
+        self.source_file = str(source.source)
+        self.frames = frames
+        self.jump_limit = math.radians(model.meta["calibration"]["jump_deg"])
         self.rng = np.random.default_rng(self.options.seed)
-        self._paths: dict[tuple[int, int], list[tuple[list[int], float]]] = {}
+        self._paths: dict[tuple[int, int, int], list[tuple[list[int], float]]] = {}
         self.joints = None
         if self.options.method == "jointwise":
             self.joints = model.joint_model()
@@ -114,15 +126,30 @@ class Smoother:
     # -- legality ---------------------------------------------------------------------------------
     def judge(self, prev: int, nxt: int) -> str | None:
         """Why the transition prev -> next is abrupt, or None when it is legal."""
+        reason = self._corpus_reason(prev, nxt)
+        if reason is None and self.speed_check is not None:
+            return self.speed_check(self.key_rot[prev], self.key_rot[nxt], self.period)
+        return reason
+
+    def _corpus_reason(self, prev: int, nxt: int) -> str | None:
+        if distance(self.key_feats[prev], self.key_feats[nxt], self.model.weights) <= self.jump_limit:
+            return None
         for k in (prev, nxt):
             if self.match_deg[k] > self.options.match_limit_deg:
                 return f"keyframe {k} is {self.match_deg[k]:.0f} deg from the nearest corpus posture"
         a, b = int(self.states[prev]), int(self.states[nxt])
         if not self.graph.legal(a, b):
             return f"no corpus succession from posture {a} to {b} within one beat"
-        if self.speed_check is not None:
-            return self.speed_check(self.key_rot[prev], self.key_rot[nxt], self.period)
         return None
+
+    def joint_excess(self, a: np.ndarray, b: np.ndarray) -> str | None:
+        """The joint turning most beyond its corpus one-beat bound from features a to b (J, 4), or None."""
+        excess = angle_between(a, b) - self.model.joint_jump
+        j = int(np.argmax(excess))
+        if excess[j] <= ANGLE_TOLERANCE:
+            return None
+        return (f"{self.names[j]} turns {np.degrees(excess[j] + self.model.joint_jump[j]):.0f} deg in one beat, "
+                f"beyond the corpus's {np.degrees(self.model.joint_jump[j]):.0f} deg")
 
     def bridge(self, prev: int, nxt: int) -> list[BridgePosture]:
         """The postures to insert between keyframes prev and next (empty when legal or unbridgeable)."""
@@ -146,12 +173,18 @@ class Smoother:
         return result
 
     # -- whole-body paths -------------------------------------------------------------------------
-    def candidates(self, a: int, b: int) -> list[tuple[list[int], float]]:
-        """Up to k least-cost corpus paths a -> b within max_bridge insertions (cached per pair)."""
-        key = (a, b)
+    def budget(self, prev: int, nxt: int) -> int:
+        """Most postures a bridge from keyframe prev to next may insert (see module doc)."""
+        d = float(distance(self.key_feats[prev], self.key_feats[nxt], self.model.weights))
+        return max(1, min(self.options.max_bridge, math.ceil(d / self.jump_limit) + 1))
+
+    def candidates(self, a: int, b: int, budget: int | None = None) -> list[tuple[list[int], float]]:
+        """Up to k least-cost corpus paths a -> b within ``budget`` (default max_bridge) insertions, cached."""
+        budget = self.options.max_bridge if budget is None else budget
+        key = (a, b, budget)
         if key not in self._paths:
             weight = "nll" if self.options.weights == "nll" else "hops"
-            limit = self.options.max_bridge + 2
+            limit = budget + 2
             found: list[tuple[list[int], float]] = []
             try:
                 if self.options.temperature == 0 or self.options.k == 1:
@@ -199,9 +232,10 @@ class Smoother:
 
     def _path(self, result: Transition) -> None:
         a, b = int(self.states[result.prev]), int(self.states[result.next])
-        paths = self.candidates(a, b)
+        budget = self.budget(result.prev, result.next)
+        paths = self.candidates(a, b, budget)
         if not paths:
-            result.unresolved = (f"no corpus path from posture {a} to {b} within {self.options.max_bridge} "
+            result.unresolved = (f"no corpus path from posture {a} to {b} within {budget} "
                                  "inserted postures")
             return
         choice = 0
@@ -224,24 +258,49 @@ class Smoother:
 
     # -- joint-wise -------------------------------------------------------------------------------
     def _jointwise(self, result: Transition) -> None:
+        start, end = self.key_feats[result.prev], self.key_feats[result.next]
         a, b = self.joint_states[result.prev], self.joint_states[result.next]
-        found = self.joints.bridge(a, b, self.options.max_bridge + 1)
-        if found is None:
-            result.unresolved = (f"no joint-wise corpus bridge within {self.options.max_bridge} inserted postures")
-            return
-        result.log_likelihood = found.log_likelihood
-        result.cost = -found.log_likelihood
-        m, centers = self.model, self.joints.tables.centers
-        steps = len(found.states) - 1
-        for t in range(1, steps):
-            feats = np.array(self.key_feats[result.prev], copy=True)
-            for j in self.modelled:
-                feats[j] = centers[j][found.states[t, j]]
-            base, dist = nearest(feats[None], m.ex_feats, m.weights)
-            s = int(base[0])
-            rot, trans = self.placement.place(m.ex_rot[s], m.ex_trans[s], result.prev, result.next, t / steps,
-                                              self.modelled, feats)
-            result.postures.append(self._posture(rot, trans, s, "jointwise", float(np.degrees(dist[0]))))
+        budget = self.budget(result.prev, result.next)
+        for found in self.joints.bridges(a, b, budget + 1, start, end, self.model.joint_jump):
+            chain = self._compose(found, start, end)
+            if all(self.joint_excess(x, y) is None for x, y in zip(chain[:-1], chain[1:])):
+                result.log_likelihood = found.log_likelihood
+                result.cost = -found.log_likelihood
+                for t in range(1, len(chain) - 1):
+                    result.postures.append(self._joint_posture(result, found, chain, t))
+                return
+        result.unresolved = (f"no joint-wise corpus bridge within {budget} inserted postures keeps "
+                             "every joint within its corpus one-beat change")
+
+    def _compose(self, found: JointBridge, start: np.ndarray, end: np.ndarray) -> np.ndarray:
+        """(L + 1, J, 4) features shown along a bridge: modelled joints as found, the others slerped."""
+        frac = np.linspace(0.0, 1.0, len(found.feats))
+        chain = slerp(start[None], end[None], frac[:, None])
+        chain[:, self.modelled] = found.feats[:, self.modelled]
+        return chain
+
+    def _joint_posture(self, result: Transition, found: JointBridge, chain: np.ndarray, t: int) -> BridgePosture:
+        """The t-th posture of a joint-wise bridge, placed, with the origin of each joint's rotation."""
+        m, feats, frac = self.model, chain[t], t / (len(chain) - 1)
+        base, dist = nearest(feats[None], m.ex_feats, m.weights)
+        s = int(base[0])
+        rot, trans = self.placement.place(m.ex_rot[s], m.ex_trans[s], result.prev, result.next, frac,
+                                          np.arange(len(feats)), feats)
+        joints: dict[str, dict] = {}
+        for j, name in enumerate(self.names):
+            code = found.source[t, j] if j in self.modelled else None
+            if code is None:
+                joints[name] = {"synthesised": True, "slerp": [result.prev, result.next, round(frac, 6)],
+                                "distance_deg": round(float(np.degrees(angle_between(feats[j], m.ex_feats[s, j]))), 3)}
+            elif code < 0:
+                k = result.prev if code == START else result.next
+                joints[name] = {"file": self.source_file, "frame": int(self.frames[k]), "keyframe": int(k)}
+            else:
+                f, frame = self.joints.tables.leaders[j][code]
+                joints[name] = {"file": m.files[int(f)], "frame": int(frame)}
+        posture = self._posture(rot, trans, s, "jointwise", float(np.degrees(dist[0])))
+        posture.joints = joints
+        return posture
 
     def _too_fast(self, result: Transition) -> str | None:
         chain = [self.key_rot[result.prev]] + [p.rotations for p in result.postures] + [self.key_rot[result.next]]

@@ -4,9 +4,13 @@ Each inserted posture becomes a record entry
     {"source_index": null, "inserted": true, "corpus": {"file": <path as given>, "frame": <int>},
      "method": "path"|"jointwise", "status": "pending", "transition": <i>, "state": <corpus state>,
      "posture": {"root": [x, y, z], "rotations": {joint: [x, y, z, w]}, ("translations": {...})}}
-("posture" is the placed posture, so a runtime can play it without the corpus). A transition that
-could not be bridged marks the posture it arrives at with "abrupt": {"reason", "fallback"}.
-The "smoothing" block holds the settings, one entry per original transition and the metrics.
+("posture" is the placed posture, so a runtime can play it without the corpus). A joint-wise posture
+is composed joint by joint, so it names no single frame: instead of "corpus" it has "joints" (per joint
+{"file", "frame"} of a real frame, the source keyframe's included, or {"synthesised": true, "slerp":
+[from, to, fraction], "distance_deg"}), "synthesised" (whether any joint is) and "nearest" (the nearest
+whole corpus frame and its true distance D). A transition that could not be bridged marks the posture it
+arrives at with "abrupt": {"reason", "fallback"}. The "smoothing" block holds the settings, one entry
+per original transition and the metrics (the original piece's own legality among them).
 """
 
 from __future__ import annotations
@@ -30,8 +34,11 @@ def posture_json(skeleton: Skeleton, rot: np.ndarray, trans: np.ndarray, with_tr
 def inserted_entry(bp: BridgePosture, transition: int, skeleton: Skeleton, with_translations: bool) -> dict:
     entry = {"source_index": None, "inserted": True, "corpus": {"file": bp.file, "frame": bp.frame},
              "method": bp.method, "status": "pending", "transition": transition, "state": bp.state}
-    if bp.method == "jointwise":
-        entry["corpus_distance_deg"] = round(bp.distance_deg, 3)
+    if bp.joints is not None:
+        del entry["corpus"]
+        entry["nearest"] = {"file": bp.file, "frame": bp.frame, "distance_deg": round(bp.distance_deg, 3)}
+        entry["synthesised"] = any(j.get("synthesised", False) for j in bp.joints.values())
+        entry["joints"] = bp.joints
     entry["posture"] = posture_json(skeleton, bp.rotations, bp.translations, with_translations)
     return entry
 
@@ -80,8 +87,11 @@ def metrics(record: dict, smoother: Smoother, transitions: list[dict]) -> dict:
     lengths = [t["inserted"] for t in transitions if t["inserted"]]
     before = [int(smoother.states[t["from"]]) for t in transitions]
     before += [int(smoother.states[transitions[-1]["to"]])] if transitions else []
+    keys = len(record["source"]["keyframe_frames"])
+    own = [smoother.judge(k, k + 1) is None for k in range(keys - 1)]
     return {
         "transitions": n,
+        "original_legal": sum(own) / len(own) if own else 1.0,
         "legal_before": sum(t["legal"] for t in transitions) / n if n else 1.0,
         "legal_after": sum(t["resolved"] for t in transitions) / n if n else 1.0,
         "flagged": sum(not t["resolved"] for t in transitions),

@@ -3,7 +3,7 @@
 A source (.bvh / .poses.json) gives its keyframes (`--keyframes`: all, auto or a rate), spaced as in the
 source. A variation record gives the postures a performance plays, in order: source keyframes and inserted
 (bridged) corpus postures, flagged (as stored by `smooth`/`edit`, else read from their corpus file and frame;
-discarded ones left out; an unbridged "hold" fallback waits one period); `original` holds the source
+discarded ones left out; an unbridged "hold" fallback holds for half of its beat); `original` holds the source
 keyframes in their own order for comparison.
 Skeleton postures become servo angles through the figure's Retargeter, in performance order (its
 continuity rules need the previous posture).
@@ -17,13 +17,12 @@ from pathlib import Path
 import numpy as np
 
 from chaoperform.chaos.record import load_record
-from chaoperform.corpus.render import playable, posture_arrays
+from chaoperform.corpus.render import played
 from chaoperform.errors import InputError
 from chaoperform.figure.retarget import Retargeter
 from chaoperform.motion.io import load_motion
 from chaoperform.motion.keyframes import select_keyframes
 from chaoperform.motion.motion import Motion
-from chaoperform.motion.quaternion import hemisphere_align
 
 
 @dataclass(frozen=True)
@@ -68,33 +67,15 @@ def _record(path: Path, figure) -> Keyframes:
     if key_frames.max() >= len(motion):
         raise InputError(path, "source.keyframe_frames", f"frame {key_frames.max()} is beyond the "
                          f"{len(motion)} frames of {src['file']}; the record does not match its source")
-    translations = motion.local_translations()
     corpora: dict[str, Motion] = {}
-    rots, trans, inserted = [], [], []
-    for i, entry in enumerate(playable(record)):  # discarded insertions are not played
-        where = f"postures[{i}]"
-        if entry["source_index"] is not None:
-            f = key_frames[entry["source_index"]]
-            r, t = motion.rotations[f], translations[f]
-        elif "posture" in entry:  # placed by `smooth` / `edit`: played as stored
-            r, t = posture_arrays(entry, motion, where)
-        else:
-            r, t = _corpus_posture(entry["corpus"], motion, corpora, path, where)
-        if entry.get("abrupt", {}).get("fallback") == "hold" and rots:  # an unbridged jump waits a period
-            rots.append(rots[-1])
-            trans.append(trans[-1])
-            inserted.append(inserted[-1])
-        rots.append(r)
-        trans.append(t)
-        inserted.append(entry["source_index"] is None)
-    trans = np.asarray(trans)
+    keys = played(motion, record, lambda entry, where: _corpus_posture(entry["corpus"], motion, corpora, path, where))
     root = motion.skeleton.roots[0]
-    sequence = replace(motion, rotations=hemisphere_align(np.asarray(rots)), root_positions=trans[:, root].copy(),
-                       positions=trans if motion.positions is not None else None)
+    sequence = replace(motion, rotations=keys.rotations, root_positions=keys.translations[:, root].copy(),
+                       positions=keys.translations if motion.positions is not None else None)
     tempo = 60.0 / (float(np.diff(key_frames).mean()) * float(src["frame_time"]))
     angles = _retarget(figure, sequence, path)
     original = _retarget(figure, motion.select(key_frames), path)
-    return Keyframes(str(path), angles, np.ones(len(angles)), tempo, np.asarray(inserted), original)
+    return Keyframes(str(path), angles, keys.beats, tempo, keys.inserted, original)
 
 
 def _corpus_posture(corpus: dict, motion: Motion, cache: dict[str, Motion], path: Path,
