@@ -34,6 +34,10 @@ class CorruptReply(BusError):
     """A reply had a bad checksum/CRC, wrong length, wrong id or an unparseable header."""
 
 
+class LineSettling(BusError):
+    """A quick read was not sent: the line is still settling after a failed exchange (a late reply may come)."""
+
+
 class PortLost(BusError):
     """The serial port vanished or was closed under us."""
 
@@ -113,8 +117,12 @@ class Bus(ABC):
         """All goal positions (ticks) in one sync write."""
 
     @abstractmethod
-    def read_state(self, ids: Sequence[int]) -> dict[int, ServoState]:
-        """Present position, temperature, load, voltage and hardware error for each id."""
+    def read_state(self, ids: Sequence[int], *, timeout_ms: float | None = None) -> dict[int, ServoState]:
+        """Present position, temperature, load, voltage and hardware error for each id.
+
+        timeout_ms: a quick read for the show loop: one attempt waiting at most this long per reply, no
+        retries, and LineSettling instead of waiting for a quiet line after a failure (None: the bus's own
+        timeout and retries)."""
 
     @abstractmethod
     def set_profile(self, ids: Iterable[int], velocity: int, acceleration: int) -> None:
@@ -125,6 +133,11 @@ class Bus(ABC):
         """Prepare servos for a show (return delay, shutdown mask, position limits in ticks, profile
         (velocity, acceleration) in raw units); returns what was changed. Back ends without settings: no-op."""
         return []
+
+    def read_torque(self, ids: Iterable[int]) -> dict[int, bool]:
+        """Torque Enable read back from each servo; a servo that did not answer is missing from the result.
+        Back ends that cannot read it back raise BusError."""
+        raise BusError(f"the {self.kind} back end cannot read torque back")
 
     def reboot(self, servo_id: int) -> None:
         raise NotImplementedError(f"{self.kind} servos cannot be rebooted over the bus")

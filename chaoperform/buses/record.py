@@ -42,6 +42,7 @@ class RecordBus(Bus):
         self.inner = inner
         self.path = Path(path)
         self._positions: dict[int, int] = {int(k): int(v) for k, v in (initial or {}).items()}
+        self._torque: dict[int, bool] = {}      # as commanded (what a dry run reads back)
         self._file: IO[str] | None = None
 
     # -- logging ----------------------------------------------------------------------------------------
@@ -106,15 +107,21 @@ class RecordBus(Bus):
     def set_torque(self, ids: Iterable[int], enabled: bool) -> None:
         ids = [int(i) for i in ids]
         self._command("set_torque", lambda bus: bus.set_torque(ids, enabled), ids=ids, enabled=bool(enabled))
+        self._torque.update(dict.fromkeys(ids, bool(enabled)))
+
+    def read_torque(self, ids: Iterable[int]) -> dict[int, bool]:
+        ids = [int(i) for i in ids]
+        return self._read("read_torque", lambda: self._inner_or_dry().read_torque(ids),
+                          lambda torque: {str(i): v for i, v in torque.items()}, ids=ids)
 
     def write_goals(self, goals: Mapping[int, int]) -> None:
         goals = {int(k): int(v) for k, v in goals.items()}
         self._command("write_goals", lambda bus: bus.write_goals(goals), goals=goals)
         self._positions.update(goals)
 
-    def read_state(self, ids: Sequence[int]) -> dict[int, ServoState]:
+    def read_state(self, ids: Sequence[int], *, timeout_ms: float | None = None) -> dict[int, ServoState]:
         ids = [int(i) for i in ids]
-        return self._read("read_state", lambda: self._inner_or_dry().read_state(ids),
+        return self._read("read_state", lambda: self._inner_or_dry().read_state(ids, timeout_ms=timeout_ms),
                           lambda state: {i: _state_fields(s) for i, s in state.items()}, ids=ids)
 
     def set_profile(self, ids: Iterable[int], velocity: int, acceleration: int) -> None:
@@ -126,7 +133,7 @@ class RecordBus(Bus):
         self._command("reboot", lambda bus: bus.reboot(servo_id), id=int(servo_id))
 
     def _inner_or_dry(self) -> Bus:
-        return self.inner if self.inner is not None else _DryRun(self._positions)
+        return self.inner if self.inner is not None else _DryRun(self._positions, self._torque)
 
 
 class _DryRun(Bus):
@@ -134,8 +141,9 @@ class _DryRun(Bus):
 
     kind = "dry-run"
 
-    def __init__(self, positions: Mapping[int, int]) -> None:
+    def __init__(self, positions: Mapping[int, int], torque: Mapping[int, bool]) -> None:
         self.positions = positions
+        self.torque = torque
 
     def _known(self, servo_id: int) -> int:
         if servo_id not in self.positions:
@@ -157,7 +165,10 @@ class _DryRun(Bus):
 
     def write_goals(self, goals: Mapping[int, int]) -> None: ...
 
-    def read_state(self, ids: Sequence[int]) -> dict[int, ServoState]:
+    def read_torque(self, ids: Iterable[int]) -> dict[int, bool]:
+        return {i: self.torque[i] for i in ids if i in self.torque}
+
+    def read_state(self, ids: Sequence[int], *, timeout_ms: float | None = None) -> dict[int, ServoState]:
         now = time.monotonic()
         return {i: ServoState(i, self._known(i), time=now) for i in ids}
 

@@ -1,8 +1,11 @@
 """What the two vendor-SDK back ends share (dynamixel_sdk and scservo_sdk have the same PortHandler,
 GroupSync* and result-code shapes): the owner thread, open/close, bounded retries with a drain after each
 failure, result codes -> typed errors, value encoding from the control table, scan, torque, sync write and
-the collection of sync-read replies with our own id checks. After any failure the input is drained until
-quiet (SETTLE_MS), so a late reply cannot pass for the next one's.
+the collection of sync-read replies with our own id checks. After any failure the next exchange that expects
+a reply waits until the line has been quiet for SETTLE_MS (or two timeouts), so a late reply cannot pass for
+the next one's; a sync write expects none and goes out at once. `read_state(ids, timeout_ms=...)` is the
+show's quick read: one attempt with that timeout, no retries, and LineSettling at once instead of waiting
+for the line, so a lost reply never holds up the next tick's goal write.
 
 A back end subclasses SdkBus and sets `sdk` (the SDK module), `port_class` (a CheckedPort subclass) and
 `table`; it implements `_make_packets()`, `_ping(id, timeout_ms, retries)`, `_read(id, name)`,
@@ -11,12 +14,14 @@ A back end subclasses SdkBus and sets `sdk` (the SDK module), `port_class` (a Ch
 
 from __future__ import annotations
 
-from collections.abc import Callable, Iterable, Iterator, Mapping
+import time
+from collections.abc import Callable, Iterable, Iterator, Mapping, Sequence
 from contextlib import AbstractContextManager, contextmanager, nullcontext
 from types import ModuleType
 from typing import Any, TypeVar
 
-from chaoperform.buses.base import Bus, BusError, BusTimeout, CorruptReply, PortLost, ServoInfo
+from chaoperform.buses.base import (Bus, BusError, BusTimeout, CommandRejected, CorruptReply, HardwareError,
+                                    LineSettling, PortLost, ServoInfo, ServoState)
 from chaoperform.buses.control_table import ControlTable, Register
 from chaoperform.buses.owner import OwnerThread
 from chaoperform.buses.serial_port import CheckedPort
@@ -42,7 +47,9 @@ class SdkBus(Bus):
         self._owner = OwnerThread(f"{self.kind} {port}", call_timeout_s)
         self._port: Any = None
         self._packets: Any = None
-        self._dirty = False
+        self._failed_at: float | None = None   # time.monotonic() of the last failed exchange, until settled
+        self._quiet_s = 0.0                    # how long the line must then stay quiet
+        self._quick = False                    # inside a quick read (see read_state)
 
     # -- Bus interface ------------------------------------------------------------------------------------
     def open(self) -> None:
@@ -79,7 +86,7 @@ class SdkBus(Bus):
                     try:
                         found[servo_id] = self._ping(servo_id, self.scan_timeout_ms, 0)
                     except BusTimeout:
-                        self._dirty = False
+                        self._failed_at = None
             return [found[i] for i in sorted(found)]
         budget = self._owner.call_timeout_s + 2 * SCAN_PASSES * len(wanted) * (self.scan_timeout_ms + 5.0) / 1000.0
         return self._owner.call(scan_all, timeout_s=budget)
@@ -95,6 +102,22 @@ class SdkBus(Bus):
 
     def write_goals(self, goals: Mapping[int, int]) -> None:
         self._call(self._sync_write, "Goal_Position", goals)
+
+    def read_state(self, ids: Sequence[int], *, timeout_ms: float | None = None) -> dict[int, ServoState]:
+        """timeout_ms: one quick attempt (see the module docstring); None: the bus's timeout and retries."""
+        return self._call(self._attempt, timeout_ms, self._read_state, [int(i) for i in ids])
+
+    def read_torque(self, ids: Iterable[int]) -> dict[int, bool]:
+        """Torque Enable of each servo that answers (a silent, corrupt or faulted reply leaves it out)."""
+        def torque() -> dict[int, bool]:
+            out = {}
+            for servo_id in map(int, ids):
+                try:
+                    out[servo_id] = bool(self._read(servo_id, "Torque_Enable"))
+                except (BusTimeout, CorruptReply, HardwareError, CommandRejected):
+                    continue
+            return out
+        return self._call(torque)
 
     def read_register(self, servo_id: int, name: str) -> int:
         return self._call(self._read, servo_id, name)
@@ -125,9 +148,24 @@ class SdkBus(Bus):
         finally:
             self._port.timeout_ms = self.timeout_ms
 
+    def _attempt(self, timeout_ms: float | None, action: Callable[..., T], *args: object) -> T:
+        """Run `action` as is (timeout_ms None) or as one quick attempt with that reply timeout."""
+        if timeout_ms is None:
+            return action(*args)
+        self._quick = True
+        try:
+            with self._timeout(timeout_ms):
+                return action(*args)
+        finally:
+            self._quick = False
+
+    def _read_state(self, ids: list[int]) -> dict[int, ServoState]:
+        raise NotImplementedError
+
     def _retry(self, action: Callable[[], T], retries: int | None = None) -> T:
         failure: BusError | None = None
-        for _ in range((self.retries if retries is None else retries) + 1):
+        retries = 0 if self._quick else self.retries if retries is None else retries
+        for _ in range(retries + 1):
             try:
                 return action()
             except (BusTimeout, CorruptReply) as err:
@@ -138,14 +176,16 @@ class SdkBus(Bus):
         """Held around every SDK exchange (Feetech: its endianness global)."""
         return nullcontext()
 
-    def _sdk(self, action: Callable[[], T]) -> T:
-        """One SDK exchange: drain after an earlier failure, run, release the SDK's busy flag."""
+    def _sdk(self, action: Callable[[], T], reply: bool = True) -> T:
+        """One SDK exchange: after an earlier failure, one that expects a reply first waits for a quiet line
+        (a quick read raises LineSettling instead); run; release the SDK's busy flag."""
         port = self._port
         if port is None:
             raise PortLost(f"{self.port_name}: bus is not open")
-        if self._dirty:
-            port.drain(max(2 * port.timeout_ms, self.settle_ms) / 1000.0)
-            self._dirty = False
+        if reply and self._failed_at is not None:
+            if not port.settle(self._quiet_s, self._failed_at, block=not self._quick):
+                raise LineSettling(f"{self.port_name}: the line is still settling after a failed exchange")
+            self._failed_at = None
         with self._sdk_guard():
             try:
                 return action()
@@ -156,7 +196,7 @@ class SdkBus(Bus):
         sdk = self.sdk
         if result == sdk.COMM_SUCCESS:
             return
-        self._dirty = True
+        self._failed()
         if result == sdk.COMM_RX_TIMEOUT:
             raise BusTimeout(f"{what}: no reply within {self._port.timeout_ms:g} ms")
         if result == sdk.COMM_RX_CORRUPT:
@@ -165,8 +205,13 @@ class SdkBus(Bus):
             raise PortLost(f"{what}: could not send the request")
         raise BusError(f"{what}: {self._packets.getTxRxResult(result)}")
 
+    def _failed(self) -> None:
+        """An exchange failed: a late reply may still come, so the line must settle before the next one."""
+        self._failed_at = time.monotonic()
+        self._quiet_s = max(2 * self._port.timeout_ms, self.settle_ms) / 1000.0
+
     def _corrupt(self, message: str) -> CorruptReply:
-        self._dirty = True
+        self._failed()
         return CorruptReply(message)
 
     def _encode(self, reg: Register, value: int) -> bytes:
@@ -189,7 +234,7 @@ class SdkBus(Bus):
         group = self.sdk.GroupSyncWrite(self._port, self._packets, reg.address, reg.size)
         for servo_id, value in values.items():
             group.addParam(int(servo_id), list(self._encode(reg, value)))
-        self._check(self._sdk(group.txPacket), f"sync write {name}")
+        self._check(self._sdk(group.txPacket, reply=False), f"sync write {name}")
 
     def _receive(self) -> tuple[list[int], int]:
         """One status packet from the SDK's rxPacket: (raw bytes, result)."""
@@ -231,6 +276,6 @@ class SdkBus(Bus):
         replies = self._sdk(exchange)
         missing = [i for i in ids if i not in replies]
         if missing:
-            self._dirty = True
+            self._failed()
             raise BusTimeout(f"{what}: servo(s) {missing} did not answer within {self._port.timeout_ms:g} ms")
         return replies

@@ -1,10 +1,13 @@
 """What the vendor SDKs' PortHandlers leave out, as a mixin for either (dynamixel_sdk and scservo_sdk share
 the same PortHandler shape): `class Port(CheckedPort, dynamixel_sdk.PortHandler)`.
 
-- exclusive open: a second process gets PortBusy instead of silently sharing the bus;
+- exclusive open, twice over: pyserial's advisory flock (a second chaoperform or SDK process gets PortBusy)
+  and TIOCEXCL on the tty, so a plain open() by any other program fails with EBUSY too (root, with
+  CAP_SYS_ADMIN, can still open it: the kernel lets it override TIOCEXCL); cleared again before closing;
 - reads block in select() until bytes or the deadline arrive, instead of busy-waiting on a timeout-0 read;
 - a monotonic clock and a configurable packet timeout (tx time of the packet + 3 bytes + `timeout_ms`);
-- `clearPort()` really drops stale input, and `drain()` waits for a quiet line after a failure, so a late
+- `clearPort()` really drops stale input and notes when it last saw any (`last_rx`); `settle()` tells,
+  without blocking or after waiting, whether the line has been quiet long enough after a failure, so a late
   reply is not taken for the next transaction's;
 - serial failures become PortLost / PortBusy;
 - the FTDI latency timer (16 ms by default, which caps a request/reply cycle at ~60 Hz) is read from sysfs
@@ -15,6 +18,7 @@ the same PortHandler shape): `class Port(CheckedPort, dynamixel_sdk.PortHandler)
 from __future__ import annotations
 
 import errno
+import fcntl
 import os
 import select
 import termios
@@ -64,6 +68,7 @@ class CheckedPort:
         self.timeout_ms = timeout_ms
         self._rx = bytearray()
         self.latency_timer_ms: int | None = None
+        self.last_rx = 0.0     # time.monotonic() when input was last seen (read or dropped)
 
     def setupPort(self, cflag_baud: int) -> bool:  # noqa: N802 (SDK names)
         if self.is_open:
@@ -77,6 +82,11 @@ class CheckedPort:
             hint = " (add yourself to the dialout group)" if err.errno == errno.EACCES else ""
             raise PortLost(f"cannot open {self.port_name}: {err}{hint}") from err
         try:
+            fcntl.ioctl(self.ser.fileno(), termios.TIOCEXCL)
+        except OSError as err:
+            self.ser.close()
+            raise PortLost(f"cannot open {self.port_name} exclusively: {err}") from err
+        try:
             self.ser.set_low_latency_mode(True)
         except (ValueError, OSError, NotImplementedError):
             pass  # ptys and CDC-ACM adapters have no ASYNC_LOW_LATENCY
@@ -88,11 +98,21 @@ class CheckedPort:
         return True
 
     def closePort(self) -> None:  # noqa: N802
+        """TIOCEXCL is a flag of the tty, which outlives this descriptor when another one holds the tty open
+        (an emulator's pty does): cleared first, so the next open (every SDK baud change) is not refused."""
         if self.ser is not None:
+            if self.ser.is_open:
+                try:
+                    fcntl.ioctl(self.ser.fileno(), termios.TIOCNXCL)
+                except OSError:
+                    pass  # the device is gone: nothing left to clear
             self.ser.close()
         self.is_open = False
 
     def clearPort(self) -> None:  # noqa: N802
+        """Drop buffered and pending input (the SDKs call this before every request)."""
+        if self._rx or self._guard(lambda: self.ser.in_waiting):
+            self.last_rx = time.monotonic()
         self._rx.clear()
         self._guard(self.ser.reset_input_buffer)
 
@@ -115,6 +135,7 @@ class CheckedPort:
             if not data:
                 raise PortLost(f"{self.port_name}: the device reports data but returns none (unplugged?)")
             self._rx += data
+            self.last_rx = time.monotonic()
 
     def writePort(self, packet: list[int] | bytes) -> int:  # noqa: N802
         return self._guard(lambda: self.ser.write(bytes(packet)))
@@ -126,15 +147,21 @@ class CheckedPort:
     def getCurrentTime(self) -> float:  # noqa: N802
         return time.monotonic() * 1000.0
 
-    def drain(self, quiet_s: float, limit_s: float = 1.0) -> None:
-        """Drop input until the line has been quiet for `quiet_s` (at most `limit_s`): late replies."""
+    def settle(self, quiet_s: float, since: float, *, block: bool, limit_s: float = 1.0) -> bool:
+        """Drop input; True once nothing has arrived for `quiet_s` after `since` (monotonic s, e.g. the time
+        of a failed exchange). block=False answers at once; block=True waits for that (at most `limit_s`)."""
         end = time.monotonic() + limit_s
         while True:
             self.clearPort()
-            ready = self._guard(lambda: select.select([self.ser.fileno()], [], [], quiet_s)[0])
-            if not ready or time.monotonic() > end:
-                return
-            time.sleep(0.001)  # let the rest of a packet arrive before dropping it
+            wait = max(since, self.last_rx) + quiet_s - time.monotonic()
+            if wait <= 0:
+                return True
+            if not block:
+                return False
+            if time.monotonic() > end:
+                return True
+            if self._guard(lambda: select.select([self.ser.fileno()], [], [], wait)[0]):
+                time.sleep(0.001)  # let the rest of a packet arrive before dropping it
 
     def _guard(self, action: Callable[[], T]) -> T:
         if self.ser is None or not self.ser.is_open:

@@ -192,13 +192,18 @@ class SimBus(Bus):
             self._torque[idx] = bool(enabled)
             self._apply_torque()
 
+    def read_torque(self, ids: Iterable[int]) -> dict[int, bool]:
+        ids = [int(i) for i in ids]
+        with self._lock:
+            return {i: bool(self._torque[j]) for i, j in zip(ids, self._indices(ids))}
+
     def write_goals(self, goals: Mapping[int, int]) -> None:
         with self._lock:
             self._sync()
             idx = self._indices(goals)
             self._goal[idx] = [int(v) for v in goals.values()]
 
-    def read_state(self, ids: Sequence[int]) -> dict[int, ServoState]:
+    def read_state(self, ids: Sequence[int], *, timeout_ms: float | None = None) -> dict[int, ServoState]:
         with self._lock:
             self._sync()
             idx = self._indices(ids)

@@ -21,7 +21,7 @@ decoded here from the control table. On top:
 from __future__ import annotations
 
 import time
-from collections.abc import Iterable, Mapping, Sequence
+from collections.abc import Iterable, Mapping
 
 import dynamixel_sdk as dxl
 
@@ -82,9 +82,6 @@ class DynamixelBus(SdkBus):
     def write_goals(self, goals: Mapping[int, int]) -> None:
         """One SYNC_WRITE; goals are clamped to the position limits configure() read (counted in `clamped`)."""
         super().write_goals({i: self._clamp(i, v) for i, v in goals.items()})
-
-    def read_state(self, ids: Sequence[int]) -> dict[int, ServoState]:
-        return self._call(self._read_state, [int(i) for i in ids])
 
     def set_profile(self, ids: Iterable[int], velocity: int, acceleration: int) -> None:
         """2.0: Profile Velocity (0.229 rpm) and Profile Acceleration (214.6 rev/min^2), 0 = unlimited.
