@@ -50,7 +50,7 @@ class Bound:
 # Live control and offline performance (show [control], check/preview --rate).
 CONTROL_RATE = Bound(10.0, 1000.0, unit="Hz")
 # Keyframes per minute or beats per minute (show [tempo], check/preview --tempo).
-TEMPO = Bound(0.1, 6000.0, unit="per minute")
+TEMPO = Bound(0.1, 12_000.0, unit="per minute")
 # Seconds of a show; longer runs are "endless" (show.duration, perform --duration).
 DURATION = Bound(0.0, 86_400.0, open_lo=True, unit="s")
 # Offline check/preview: setpoints planned (duration x rate), about an hour at 100 Hz.

@@ -21,6 +21,8 @@ from collections import Counter
 
 import numpy as np
 
+from chaoperform import bounds
+from chaoperform.errors import InputError
 from chaoperform.figure.control import perform
 from chaoperform.figure.definition import load_figure
 from chaoperform.figure.gate import SafetyGate, SequenceCheck
@@ -34,16 +36,17 @@ def configure_piece(parser: argparse.ArgumentParser) -> None:
     """Options shared with `preview`: which postures, how fast."""
     parser.add_argument("--keyframes", default="all", metavar="all|auto|HZ",
                         help="for a source piece: every frame (default), pauses, or a rate in Hz")
-    parser.add_argument("--tempo", type=float, metavar="KPM",
+    parser.add_argument("--tempo", type=bounds.TEMPO.option, metavar="KPM",
                         help="keyframes per minute (default: the piece's own pace)")
-    parser.add_argument("--rate", type=float, default=100.0, metavar="HZ", help="control rate (100)")
+    parser.add_argument("--rate", type=bounds.CONTROL_RATE.option, default=100.0, metavar="HZ",
+                        help="control rate (100; 10 to 1000)")
 
 
 def configure(parser: argparse.ArgumentParser) -> None:
     parser.add_argument("figure", metavar="FIGURE", help="figure name (robots/NAME.toml) or path to its TOML")
     parser.add_argument("piece", metavar="SOURCE_OR_RECORD", help=".bvh / .poses.json piece or variation record .json")
     configure_piece(parser)
-    parser.add_argument("--frames", type=int, default=10, metavar="N", help="violating keyframes to list (10)")
+    parser.add_argument("--frames", type=bounds.LISTED.option, default=10, metavar="N", help="violating keyframes to list (10)")
     parser.add_argument("--json", action="store_true", help="print the report as JSON")
 
 
@@ -74,10 +77,20 @@ def _stage(check: SequenceCheck, names: tuple[str, ...], gate: SafetyGate, angle
     }
 
 
+def check_setpoints(beats: np.ndarray, tempo: float, rate: float) -> None:
+    """Refuse an offline performance of more than bounds.MAX_SETPOINTS setpoints (duration x rate)."""
+    seconds = float(np.sum(beats[1:])) * 60.0 / tempo
+    if seconds * rate > bounds.MAX_SETPOINTS:
+        raise InputError("--tempo", None, f"{len(beats)} keyframes at {tempo:g}/min last {seconds:.0f} s: "
+                         f"{seconds * rate:.3g} setpoints at {rate:g} Hz, at most {bounds.MAX_SETPOINTS} "
+                         "(raise --tempo, lower --rate, or pick fewer --keyframes)")
+
+
 def report(figure, piece: str, keyframes: str = "all", tempo: float | None = None, rate: float = 100.0) -> dict:
     """The check as a dict (what --json prints)."""
     keys = load_keyframes(piece, figure, keyframes)
     tempo = keys.tempo if tempo is None else tempo
+    check_setpoints(keys.beats, tempo, rate)
     gate = SafetyGate(figure, rate_hz=rate)
     run = perform(figure, keys.angles, tempo, rate, beats=keys.beats)
     _, planned = plan(figure, keys.angles, tempo, rate, beats=keys.beats)  # the planner alone, no gate

@@ -16,6 +16,8 @@ from typing import Any
 
 import numpy as np
 
+from chaoperform.bounds import BAUD, LOAD, MAX_ACCEL, MAX_SPEED, SERVO_ID, STALE_TIMEOUT, TEMPERATURE, Bound
+from chaoperform.buses.control_table import ModelSpec
 from chaoperform.errors import InputError
 from chaoperform.resources import Kind, available, bundled_dir, calibration_path, resolve
 
@@ -196,6 +198,10 @@ def read_toml(path: Path) -> dict[str, Any]:
             return tomllib.load(f)
     except FileNotFoundError:
         raise InputError(path, None, "file not found") from None
+    except IsADirectoryError:
+        raise InputError(path, None, "is a folder, not a TOML file") from None
+    except OSError as err:
+        raise InputError(path, None, f"cannot read: {err.strerror}") from None
     except (tomllib.TOMLDecodeError, UnicodeDecodeError) as err:
         raise InputError(path, None, f"not valid TOML ({err})") from None
 
@@ -225,6 +231,13 @@ def _integer(path: Path, where: str, value: Any, low: int = 0) -> int:
     if isinstance(value, bool) or not isinstance(value, int) or value < low:
         raise InputError(path, where, f"expected an integer >= {low}, found {value!r}")
     return value
+
+
+def _bounded(path: Path, where: str, value: Any, bound: Bound) -> float:
+    problem = bound.problem(value)
+    if problem is not None:
+        raise InputError(path, where, problem)
+    return value if bound.integer else float(value)
 
 
 def _string(path: Path, where: str, value: Any, choices: tuple[str, ...] | None = None) -> str:
@@ -259,7 +272,43 @@ def _bus(path: Path, data: Any) -> BusConfig:
         if protocol not in allowed:
             raise InputError(path, "bus.protocol", f"{kind} protocol must be one of {list(allowed)}")
     return BusConfig(kind, protocol, _string(path, "bus.model", data["model"]),
-                     _string(path, "bus.port", data["port"]), _integer(path, "bus.baud", data["baud"], 1))
+                     _string(path, "bus.port", data["port"]), _bounded(path, "bus.baud", data["baud"], BAUD))
+
+
+def _models(bus: BusConfig) -> dict[str, ModelSpec]:
+    """The servo models this bus can drive, from the control tables (every known model on a simulated bus)."""
+    from chaoperform.buses.dynamixel import models as dynamixel
+    from chaoperform.buses.feetech import models as feetech
+
+    if bus.kind == "dynamixel":
+        tables = [dynamixel.table_for(bus.protocol)]
+    elif bus.kind == "feetech":
+        tables = [t for t in feetech.tables() if t.protocol == bus.protocol]
+    else:
+        tables = [dynamixel.table_for(p) for p in dynamixel.TABLE_FILES] + list(feetech.tables())
+    return {name: spec for table in tables for name, spec in table.models.items()}
+
+
+def _check_models(path: Path, bus: BusConfig, servos: list[Servo]) -> None:
+    """Every model is one the bus drives, and ticks_per_rev is that model's resolution."""
+    known = _models(bus)
+    for where, model in [("bus.model", bus.model)] + [(f"servo.{s.name}.model", s.model) for s in servos]:
+        if model not in known:
+            raise InputError(path, where, f"unknown {bus.kind} model {model!r} (protocol {bus.protocol:g}); "
+                             f"known: {', '.join(sorted(known))}")
+    for s in servos:
+        if s.ticks_per_rev != known[s.model].resolution:
+            raise InputError(path, f"servo.{s.name}.ticks_per_rev", f"{s.ticks_per_rev} is not the {s.model}'s "
+                             f"resolution ({known[s.model].resolution} ticks per revolution)")
+
+
+def _safety_bound(key: str) -> Bound:
+    """The range of one [safety] key: margins >= 0 (rad, m), the stale timeout, temperatures and loads."""
+    if key == "stale_timeout":
+        return STALE_TIMEOUT
+    if key.startswith(("temperature", "load")):
+        return TEMPERATURE if key.startswith("temperature") else LOAD
+    return Bound(0.0, 1.0, unit="rad" if key == "joint_margin" else "m")
 
 
 def _safety(path: Path, data: Any) -> SafetyConfig:
@@ -269,9 +318,7 @@ def _safety(path: Path, data: Any) -> SafetyConfig:
     for key in SAFETY_FIELDS:
         if key not in data:
             raise InputError(path, f"safety.{key}", "missing")
-        values[key] = _number(path, f"safety.{key}", data[key])
-        if values[key] < 0:
-            raise InputError(path, f"safety.{key}", "must not be negative")
+        values[key] = _bounded(path, f"safety.{key}", data[key], _safety_bound(key))
     for kind in ("temperature", "load"):
         warn, slow, stop = (values[f"{kind}_{s}"] for s in ("warn", "slow", "stop"))
         if not warn <= slow <= stop:
@@ -316,14 +363,14 @@ def _servos(path: Path, data: dict[str, Any], model, hinges: dict[str, int]) -> 
         lower = _number(path, f"{where}.lower", merged.get("lower", lo_m))
         upper = _number(path, f"{where}.upper", merged.get("upper", hi_m))
         servo = Servo(
-            name=name, id=_integer(path, f"{where}.id", merged["id"]), joint=joint,
+            name=name, id=int(_bounded(path, f"{where}.id", merged["id"], SERVO_ID)), joint=joint,
             model=_string(path, f"{where}.model", merged["model"]),
             sign=_sign(path, f"{where}.sign", merged["sign"]),
             zero_offset=_integer(path, f"{where}.zero_offset", merged["zero_offset"]),
             ticks_per_rev=_integer(path, f"{where}.ticks_per_rev", merged["ticks_per_rev"], 2),
             lower=lower, upper=upper,
-            max_speed=_number(path, f"{where}.max_speed", merged["max_speed"], positive=True),
-            max_accel=_number(path, f"{where}.max_accel", merged["max_accel"], positive=True),
+            max_speed=_bounded(path, f"{where}.max_speed", merged["max_speed"], MAX_SPEED),
+            max_accel=_bounded(path, f"{where}.max_accel", merged["max_accel"], MAX_ACCEL),
             on_stop=_string(path, f"{where}.on_stop", merged["on_stop"], ON_STOP),
         )
         servos.append(servo)
@@ -490,19 +537,21 @@ def load_figure(name_or_path: str | Path) -> Figure:
     if free is not None and not free.exists():
         raise InputError(path, "mjcf_free", f"{free} not found")
     model, hinges = _model_joints(path, mjcf)
+    if "bus" not in data:
+        raise InputError(path, "bus", "missing")
+    bus = _bus(path, data["bus"])
     servos = _servos(path, data, model, hinges)
+    _check_models(path, bus, servos)
     _check_servos(path, servos, model, hinges, path)
     servos, calibration = _calibrate(path, servos)
     if calibration is not None:
         _check_servos(path, servos, model, hinges, calibration)
     axes = _axes(path, model, servos)
-    if "bus" not in data:
-        raise InputError(path, "bus", "missing")
     if "safety" not in data:
         raise InputError(path, "safety", "missing")
     return Figure(
         name=name, path=path, mjcf_path=mjcf, mjcf_free_path=free,
-        bus=_bus(path, data["bus"]), servos=tuple(servos), safety=_safety(path, data["safety"]),
+        bus=bus, servos=tuple(servos), safety=_safety(path, data["safety"]),
         safe_pose=_safe_pose(path, data.get("safe_pose"), servos),
         groups=tuple(_groups(path, data, servos, axes)),
         description=str(data.get("description", "")), calibration_path=calibration, axes=axes,

@@ -5,6 +5,7 @@ from __future__ import annotations
 import numpy as np
 from numpy.lib.stride_tricks import sliding_window_view
 
+from chaoperform.bounds import KEYFRAME_RATE
 from chaoperform.errors import InputError
 from chaoperform.motion.motion import Motion
 from chaoperform.motion.quaternion import angle_between
@@ -64,8 +65,12 @@ def select_keyframes(motion: Motion, spec: str | float, source: str = "--keyfram
             rate = float(text)
         except ValueError:
             raise InputError(source, None, f"{spec!r}: use all, auto or a rate in Hz such as 4") from None
-        if not rate > 0 or not np.isfinite(rate):
-            raise InputError(source, None, f"rate must be a positive number of Hz, found {spec!r}")
+        problem = KEYFRAME_RATE.problem(rate)
+        if problem is not None:
+            raise InputError(source, None, f"the keyframe rate {problem}")
+        if rate * motion.frame_time > 1.0:
+            raise InputError(source, None, f"{rate:g} Hz is above the piece's {1 / motion.frame_time:g} frames/s: "
+                             "use all for every frame")
         times = np.arange(0.0, len(motion) * motion.frame_time, 1.0 / rate)
         frames = np.unique(np.minimum(np.round(times / motion.frame_time).astype(int), len(motion) - 1))
     if len(frames) < 2:
