@@ -64,21 +64,26 @@ def replace_posture(record: dict, position: int, file: str, frame: int, source: 
     place = Placement(source, np.asarray(record["source"]["keyframe_frames"]))
     rot, trans = place.place(corpus.rotations[frame], corpus.local_translations()[frame], prev, nxt, frac)
     entry = record["postures"][position]
-    entry["replaced"] = {"corpus": entry["corpus"], "method": entry["method"]}
+    entry["replaced"] = {"corpus": entry.get("corpus") or entry.get("nearest"), "method": entry["method"]}
     entry.update(corpus={"file": file, "frame": int(frame)}, status="replaced")
-    entry.pop("state", None)
-    entry.pop("corpus_distance_deg", None)
+    for stale in ("state", "nearest", "joints", "synthesised"):
+        entry.pop(stale, None)
     entry["posture"] = posture_json(source.skeleton, rot, trans, source.positions is not None)
 
 
-def listing(record: dict) -> list[str]:
-    """One line per inserted posture and per transition left abrupt."""
+def listing(record: dict, every: bool = False) -> list[str]:
+    """One line per inserted posture and per transition left abrupt (``every``: per posture)."""
     lines = []
     for i, p in enumerate(record["postures"]):
+        mark = " fixed" if p.get("fixed") else ""
         if p.get("inserted"):
-            c = p["corpus"]
-            lines.append(f"{i:5d}  {p['status']:<9} {p['method']:<9} {c['file']}:{c['frame']}"
-                         + (f"  (transition {p['transition']})" if "transition" in p else ""))
+            c = p.get("corpus") or p["nearest"]
+            origin = f"{c['file']}:{c['frame']}" + ("" if "corpus" in p else " (nearest; per-joint sources)")
+            lines.append(f"{i:5d}  {p['status']:<9} {p['method']:<9} {origin}"
+                         + (f"  (transition {p['transition']})" if "transition" in p else "") + mark)
         elif "abrupt" in p:
-            lines.append(f"{i:5d}  ABRUPT    {p['abrupt']['fallback'] or '':<9} {p['abrupt']['reason']}")
+            lines.append(f"{i:5d}  ABRUPT    {p['abrupt']['fallback'] or '':<9} {p['abrupt']['reason']}"
+                         + f"  (keyframe {p['source_index']})" + mark)
+        elif every:
+            lines.append(f"{i:5d}  {p.get('status', 'played'):<9} keyframe  {p['source_index']}" + mark)
     return lines

@@ -24,8 +24,9 @@ ROWS = (
 )
 
 
-def smoother_from_record(record: dict):
-    """The Smoother a smoothed record was made with (its corpus model from the cache, else rebuilt)."""
+def smoother_from_record(record: dict, source=None):
+    """The Smoother a smoothed record was made with (its corpus model from the cache, else rebuilt), and
+    its source Motion (``source``, else loaded from the record's source file)."""
     from chaoperform.corpus.discretise import Cluster, Exact, Library
     from chaoperform.corpus.options import open_model
     from chaoperform.corpus.smoother import Options, Smoother
@@ -40,7 +41,7 @@ def smoother_from_record(record: dict):
         discretiser = Library(d["library"])
     else:
         discretiser = Cluster(None if d.get("auto") else d["threshold_deg"], d["k"])
-    source = load_motion(record["source"]["file"])
+    source = source or load_motion(record["source"]["file"])
     genres = [Genre(g["genre"], g["files"], g["weight"]) for g in sm["corpus"]]
     model, _ = open_model(genres, source, discretiser, sm["step_s"], sm["joint_threshold_deg"], sm["joint_map"],
                           keyframes=record["source"]["keyframe_frames"])

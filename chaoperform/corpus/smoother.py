@@ -155,17 +155,17 @@ class Smoother:
         """The postures to insert between keyframes prev and next (empty when legal or unbridgeable)."""
         return self.transition(prev, nxt).postures
 
-    def transition(self, prev: int, nxt: int) -> Transition:
+    def transition(self, prev: int, nxt: int, force: bool = False) -> Transition:
+        """The judged transition, bridged when abrupt (``force``: bridged even when legal)."""
         reason = self.judge(prev, nxt)
         result = Transition(prev, nxt, reason is None, reason)
-        if reason is None:
+        if reason is None and not force:
             return result
         if any(self.match_deg[k] > self.options.match_limit_deg for k in (prev, nxt)):
             result.unresolved = reason
-        elif self.options.method == "jointwise":
-            self._jointwise(result)
         else:
-            self._path(result)
+            budget = self.options.max_bridge if force else self.budget(prev, nxt)
+            (self._jointwise if self.options.method == "jointwise" else self._path)(result, budget)
         if result.unresolved is None and self.speed_check is not None:
             result.unresolved = self._too_fast(result)
         if result.unresolved is not None:
@@ -230,9 +230,8 @@ class Smoother:
             best = step
         return done
 
-    def _path(self, result: Transition) -> None:
+    def _path(self, result: Transition, budget: int) -> None:
         a, b = int(self.states[result.prev]), int(self.states[result.next])
-        budget = self.budget(result.prev, result.next)
         paths = self.candidates(a, b, budget)
         if not paths:
             result.unresolved = (f"no corpus path from posture {a} to {b} within {budget} "
@@ -257,10 +256,9 @@ class Smoother:
         return BridgePosture(rot, trans, m.files[int(m.ex_file[state])], int(m.ex_frame[state]), method, int(state), dist)
 
     # -- joint-wise -------------------------------------------------------------------------------
-    def _jointwise(self, result: Transition) -> None:
+    def _jointwise(self, result: Transition, budget: int) -> None:
         start, end = self.key_feats[result.prev], self.key_feats[result.next]
         a, b = self.joint_states[result.prev], self.joint_states[result.next]
-        budget = self.budget(result.prev, result.next)
         for found in self.joints.bridges(a, b, budget + 1, start, end, self.model.joint_jump):
             chain = self._compose(found, start, end)
             if all(self.joint_excess(x, y) is None for x, y in zip(chain[:-1], chain[1:])):

@@ -31,9 +31,11 @@ def posture_json(skeleton: Skeleton, rot: np.ndarray, trans: np.ndarray, with_tr
     return out
 
 
-def inserted_entry(bp: BridgePosture, transition: int, skeleton: Skeleton, with_translations: bool) -> dict:
+def inserted_entry(bp: BridgePosture, transition: int | None, skeleton: Skeleton, with_translations: bool) -> dict:
     entry = {"source_index": None, "inserted": True, "corpus": {"file": bp.file, "frame": bp.frame},
              "method": bp.method, "status": "pending", "transition": transition, "state": bp.state}
+    if transition is None:
+        del entry["transition"]
     if bp.joints is not None:
         del entry["corpus"]
         entry["nearest"] = {"file": bp.file, "frame": bp.frame, "distance_deg": round(bp.distance_deg, 3)}
@@ -44,23 +46,29 @@ def inserted_entry(bp: BridgePosture, transition: int, skeleton: Skeleton, with_
 
 
 def smooth_record(record: dict, smoother: Smoother, skeleton: Skeleton, with_translations: bool, settings: dict) -> dict:
-    """A new record: ``record``'s postures with bridges inserted, and a "smoothing" block."""
-    postures = record["postures"]
-    if any(p.get("inserted") for p in postures):
-        raise InputError("record", "postures", "already smoothed: smooth the unsmoothed variation (from `vary`) "
-                         "or edit this one with `chaoperform edit`")
-    seq = [int(p["source_index"]) for p in postures]
-    out = [dict(postures[0])]
+    """A new record: ``record``'s postures with bridges inserted, and a "smoothing" block.
+
+    An edited record is smoothed again: its discarded postures and unfixed insertions are dropped, fixed
+    postures (see phrases.py) kept as they are, and only transitions between two keyframes that are not
+    both fixed are judged and bridged."""
+    kept = [p for p in record["postures"] if p.get("status") != "discarded" and (not p.get("inserted") or p.get("fixed"))]
+    if not kept:
+        raise InputError("record", "postures", "nothing left to smooth: every posture is discarded")
+    out = [_settled(kept[0])]
     transitions = []
-    for i, (a, b) in enumerate(zip(seq[:-1], seq[1:])):
-        tr = smoother.transition(a, b)
-        out += [inserted_entry(bp, i, skeleton, with_translations) for bp in tr.postures]
-        arriving = dict(postures[i + 1])
+    for x, y in zip(kept[:-1], kept[1:]):
+        a, b = x.get("source_index"), y.get("source_index")
+        if a is None or b is None or (x.get("fixed") and y.get("fixed")):
+            out.append(_settled(y) if not y.get("fixed") else dict(y))
+            continue
+        tr = smoother.transition(int(a), int(b))
+        out += [inserted_entry(bp, len(transitions), skeleton, with_translations) for bp in tr.postures]
+        arriving = _settled(y)
         if tr.unresolved is not None:
             arriving["abrupt"] = {"reason": tr.unresolved, "fallback": tr.fallback}
         out.append(arriving)
         transitions.append({
-            "from": a, "to": b, "legal": tr.legal, "reason": tr.reason, "inserted": len(tr.postures),
+            "from": int(a), "to": int(b), "legal": tr.legal, "reason": tr.reason, "inserted": len(tr.postures),
             "resolved": tr.unresolved is None, "unresolved": tr.unresolved, "fallback": tr.fallback,
             "cost": tr.cost, "log_likelihood": tr.log_likelihood,
         })
@@ -70,10 +78,19 @@ def smooth_record(record: dict, smoother: Smoother, skeleton: Skeleton, with_tra
     return smoothed
 
 
+def _settled(entry: dict) -> dict:
+    """A copy of a posture entry without the marks of an earlier smoothing (fixed entries keep theirs)."""
+    out = dict(entry)
+    if not out.get("fixed"):
+        out.pop("abrupt", None)
+    return out
+
+
 def state_sequence(record: dict, smoother: Smoother) -> list[int]:
     """Corpus state of every playable posture (source keyframes by nearest state, insertions by their own)."""
+    played = [p for p in record["postures"] if p.get("status") != "discarded"]
     return [int(smoother.states[p["source_index"]]) if p.get("source_index") is not None else int(p["state"])
-            for p in record["postures"] if p.get("status") != "discarded"]
+            for p in played if p.get("source_index") is not None or "state" in p]
 
 
 def mean_nll(states: list[int], smoother: Smoother) -> float | None:
