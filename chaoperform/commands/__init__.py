@@ -13,9 +13,10 @@ COMMANDS: dict[str, tuple[str, str]] = {
     "calibrate": ("calibrate", "measure a figure's servo zero offsets, directions and ranges (torque off, pose by hand)"),
     "check": ("check", "report joint-limit and self-collision violations of a piece on a figure, before and after "
                        "the gate"),
-    "edit": ("edit", "list, approve, discard or replace the corpus postures inserted by smooth"),
+    "edit": ("edit", "review inserted corpus postures and edit the variation (discard, cut/copy/paste, bridge, fix, undo)"),
     "emulate": ("emulate", "serve an emulated servo bus on a pty (prints its path) until stopped"),
     "perform": ("perform", "perform a show live on a servo figure (simulated by default), with OSC/MIDI/keyboard cues"),
+    "plot-graph": ("plot_graph", "draw the corpus posture graph with the original's path and a record's bridges (PNG)"),
     "plot-attractor": ("plot_attractor", "draw the trajectory, generators, 3-D Voronoi labelling and a variation's "
                                          "itinerary to a PNG"),
     "preview": ("preview", "render a piece or variation on a figure to .mp4, .gif or a contact-sheet .png "
@@ -23,6 +24,12 @@ COMMANDS: dict[str, tuple[str, str]] = {
     "replay": ("replay", "play a show log back on any back end (through the safety gate again)"),
     "scan": ("scan", "list the servos answering on a Dynamixel or Feetech bus"),
     "smooth": ("smooth", "bridge a variation's abrupt transitions with corpus postures (record + optional BVH)"),
+    "figures": ("figures", "list the figures you can name: in ./robots, in the user directory, bundled"),
+    "find-port": ("find_port", "list serial ports (USB vendor/product/serial) and find the adapter by unplugging it"),
+    "init": ("init", "copy a figure and a show (with its pieces) into a folder to start your own"),
+    "jog": ("jog", "move one servo at a time at low speed from the keyboard, through the gate, to find its limits"),
+    "setup-motors": ("setup_motors", "give each servo, one at a time, the id and baud rate the figure says"),
+    "shows": ("shows", "list the shows you can name: in ./shows, in the user directory, bundled"),
     "vary": ("vary", "make a chaotic variation of a piece: record (JSON) and optionally a playable BVH"),
 }
 
