@@ -25,7 +25,7 @@
       <geom contype="0" conaffinity="0" material="wood" density="0"/>
     </default>
     <default class="string">
-      <tendon width="0.0015" rgba="0.9 0.9 0.8 1"/>
+      <tendon width="0.003" rgba="0.95 0.95 0.85 1"/>
     </default>
   </default>
   <contact>

@@ -35,7 +35,7 @@ def record(tmp_path_factory) -> Path:
 
 def orange(img: np.ndarray) -> np.ndarray:
     r, g, b = (img[..., k].astype(int) for k in range(3))
-    return (r - b > 80) & (r - g > 30)
+    return (r - b > 120) & (r - g > 60)  # the tint, not the wooden stand
 
 
 def test_gif_of_a_variation_tints_the_inserted_postures(record, tmp_path):
@@ -112,3 +112,56 @@ def test_bad_preview_requests(tmp_path, capsys):
     assert main(["preview", str(SALSA)]) == 2
     err = capsys.readouterr().err
     assert "unknown format" in err and "needs a variation record" in err and "--viewer" in err
+
+
+def test_side_by_side_source_and_captions(tmp_path):
+    """The source skeleton (blue bones) on the left of each tile, the captioned figure on the right."""
+    out = tmp_path / "s.png"
+    assert main(["preview", str(SALSA), "--out", str(out), "--side-by-side", "source", "--keyframes", "4",
+                 "--width", "160", "--height", "120", "--tempo", "1200"]) == 0
+    sheet = np.asarray(Image.open(out).convert("RGB")).astype(int)
+    assert sheet.shape == (3 * 120, 4 * 2 * 160, 3)
+    blue = (sheet[..., 2] - sheet[..., 0] > 80) & (sheet[..., 1] - sheet[..., 0] > 40)
+    panels = np.arange(sheet.shape[1]) // 160 % 2
+    assert blue[:, panels == 0].sum() > 200 and blue[:, panels == 1].sum() == 0
+    band = sheet[120 - 8:120 - 2, 160:320]  # the caption band at the foot of the first figure tile
+    assert (band.max(axis=2) > 200).sum() > 20  # white caption text
+
+
+def test_free_base_bow_tilts_the_torso_and_keeps_the_feet_on_the_floor():
+    """Free base: a bowed take tilts the root forward; the figure's lowest point stays on the floor."""
+    from chaoperform.figure import limbs
+    from chaoperform.figure.preview import FigureRenderer, _lowest
+    from chaoperform.figure.retarget import Retargeter
+    from chaoperform.figure.root_motion import root_keys
+    from chaoperform.motion.io import load_motion
+
+    figure = load_figure("marionette")
+    motion = load_motion(SALSA).select(np.arange(0, 2101, 40))
+    rt = Retargeter(figure, motion.skeleton, free_base=True)
+    bow = limbs.bowed(motion, rt.family, 60.0, ("lButtock", "rButtock"))
+    keys = root_keys(rt, bow, 0.45)
+    angles = rt.retarget_motion(bow)
+    renderer = FigureRenderer(figure, 80, 60, free_base=True)
+    try:
+        mid = len(bow) // 2
+        renderer.render(angles[mid], root=(keys.quats[mid], 0.0))
+        torso_x = renderer.data.xmat[renderer.model.body("body_link").id].reshape(3, 3)[:, 0]
+        assert torso_x[2] < -0.6  # the torso's forward axis points down: it bows (60° at the deepest)
+        assert abs(_lowest(renderer.model, renderer.data, renderer.moving)) < 1e-9
+    finally:
+        renderer.close()
+
+
+def test_unavailable_gl_is_one_line_and_exit_2(tmp_path):
+    import os
+    import subprocess
+    import sys
+
+    env = {**os.environ, "MUJOCO_GL": "osmesa", "PYOPENGL_PLATFORM": "osmesa"}
+    run = subprocess.run([sys.executable, "-m", "chaoperform", "preview", str(SALSA), "--out", str(tmp_path / "x.png"),
+                          "--keyframes", "2", "--tempo", "1200"], env=env, capture_output=True, text=True, timeout=600)
+    if run.returncode == 0:
+        pytest.skip("OSMesa is installed here: nothing to refuse")
+    assert run.returncode == 2 and run.stderr.count("\n") == 1 and "MUJOCO_GL" in run.stderr
+    assert not (tmp_path / "x.png").exists()

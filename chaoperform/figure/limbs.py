@@ -127,3 +127,10 @@ def bowed(motion: Motion, family: SkeletonFamily, degrees: float, legs: tuple[st
         j = sk.index(name)
         rotations[:, j] = (new.inv() * old * Rotation.from_quat(motion.rotations[:, j])).as_quat()
     return replace(motion, rotations=hemisphere_align(rotations), source=f"{motion.source} (bowed {degrees:g} deg)")
+
+
+def heading_positions(motion: Motion, family: SkeletonFamily) -> np.ndarray:
+    """Joint positions (F, J, 3) in the heading frame (figure world axes), relative to the pelvis."""
+    positions, heading = pelvis_world(motion, family)
+    centred = positions - positions[:, motion.skeleton.index(family.pelvis)][:, None]
+    return np.einsum("fba,fjb->fja", heading, centred)

@@ -1,95 +1,166 @@
 """Offscreen previews of a figure performing joint-angle sequences: .mp4, .gif or a contact-sheet .png.
 
-Rendering is headless (MUJOCO_GL=egl unless set otherwise), with shadows and reflections off (about ten times
-faster on a software renderer). Frames flagged in a tint mask (inserted, bridged postures) are drawn in a
-warm tint; `compare` renders a second sequence beside the first (original | variation).
+The figure is shown as its file mounts it (the marionette hanging from its stand by its strings), or on its
+free base following the source's root motion (`free_base`, with `roots`). The camera frames the figure over
+the whole sequence. Each frame carries a caption (show time, keyframe, inserted); frames flagged in a tint
+mask (inserted, bridged postures) are drawn in a warm tint. Beside the figure (on the left) can go a second
+sequence (`compare`: original | variation) or the source skeleton (`bones`), drawn from the same camera.
+Rendering goes through `mujoco.Renderer` with the back end MUJOCO_GL names (egl by default on a machine
+without a display); shadows and reflections are off (about ten times faster on a software renderer).
 """
 
 from __future__ import annotations
 
 import os
 import time
-from collections.abc import Iterator
+from collections.abc import Iterator, Sequence
 from pathlib import Path
 
 import mujoco
 import numpy as np
-from PIL import Image, ImageDraw
+from PIL import Image, ImageDraw, ImageFont
+
+from chaoperform.errors import InputError
+from chaoperform.figure.definition import Figure
+from chaoperform.figure.root_motion import RootMotion
 
 FORMATS = (".mp4", ".gif", ".png")
 TINT = np.array([1.0, 0.55, 0.15, 1.0])  # inserted postures
+BONE_RGBA = np.array([0.35, 0.75, 1.0, 1.0], dtype=np.float32)
 SHEET_COLUMNS = 4
 SHEET_TILES = 12
+FRAMING_SAMPLES = 40  # rows sampled to fit the camera to the whole sequence
+FIGURE_GROUP = 3  # geom group of the figure's own geoms (hidden in the source panel)
 
 
-def _headless_gl() -> None:
-    """Make mujoco.Renderer use EGL when MUJOCO_GL was unset (mujoco picks its GL back end at import)."""
-    from mujoco.rendering.classic import gl_context
+def open_renderer(model: mujoco.MjModel, height: int, width: int) -> mujoco.Renderer:
+    """A mujoco.Renderer, or one line naming MUJOCO_GL when this machine cannot render offscreen with it."""
+    try:
+        return mujoco.Renderer(model, height, width)
+    except Exception as err:  # noqa: BLE001 - each GL back end fails in its own way (FatalError, NullFunctionError)
+        gl = os.environ.get("MUJOCO_GL", "")
+        first = str(err).strip().splitlines()[0] if str(err).strip() else type(err).__name__
+        raise InputError("MUJOCO_GL", None, f"cannot render offscreen with MUJOCO_GL={gl!r} ({first[:120]}); "
+                                            "try MUJOCO_GL=egl or osmesa") from None
 
-    if os.environ.get("MUJOCO_GL"):
-        return
-    os.environ["MUJOCO_GL"] = "egl"
-    from mujoco.egl import GLContext
 
-    gl_context.GLContext = GLContext
+def _lowest(model: mujoco.MjModel, data: mujoco.MjData, geoms: np.ndarray) -> float:
+    """Lowest world z of the given geoms (boxes, spheres, capsules and cylinders exactly, others by bound)."""
+    z = data.geom_xpos[geoms, 2]
+    size, kind = model.geom_size[geoms], model.geom_type[geoms]
+    axis_z = data.geom_xmat[geoms].reshape(-1, 3, 3)[:, 2, :]  # z components of the geom axes
+    box = z - np.sum(np.abs(axis_z) * size, axis=1)
+    along = np.abs(axis_z[:, 2])
+    capsule = z - along * size[:, 1] - size[:, 0]
+    cylinder = z - along * size[:, 1] - size[:, 0] * np.sqrt(np.maximum(0.0, 1 - along ** 2))
+    low = np.where(kind == mujoco.mjtGeom.mjGEOM_BOX, box,
+                   np.where(kind == mujoco.mjtGeom.mjGEOM_SPHERE, z - size[:, 0],
+                            np.where(kind == mujoco.mjtGeom.mjGEOM_CAPSULE, capsule,
+                                     np.where(kind == mujoco.mjtGeom.mjGEOM_CYLINDER, cylinder,
+                                              z - model.geom_rbound[geoms]))))
+    return float(low.min())
 
 
 class FigureRenderer:
-    """Renders postures (servo order, rad) of one figure from a fixed three-quarter front camera."""
+    """Renders postures (servo order, rad) of one figure, framed by a three-quarter front camera."""
 
-    def __init__(self, figure, width: int = 320, height: int = 240, model: mujoco.MjModel | None = None):
-        _headless_gl()
+    def __init__(self, figure: Figure, width: int = 320, height: int = 240, *, free_base: bool = False,
+                 framing: np.ndarray | None = None, roots: RootMotion | None = None,
+                 bones: np.ndarray | None = None) -> None:
         self.figure = figure
-        self.model = _preview_model(figure) if model is None else model
-        self.data = mujoco.MjData(self.model)
-        self.qadr = np.asarray(figure.qpos_addresses(self.model), dtype=int)
+        self.model = figure.load_model(free_base=free_base)
         m = self.model
+        self.data = mujoco.MjData(m)
+        self.qadr = np.asarray(figure.qpos_addresses(m), dtype=int)
+        free = np.flatnonzero(m.jnt_type == mujoco.mjtJoint.mjJNT_FREE)
+        self.root_adr = int(m.jnt_qposadr[free[0]]) if free_base and len(free) else None
+        self.home = self.data.qpos.copy()  # the free root's place, where the MJCF puts it
         m.vis.global_.offwidth = max(m.vis.global_.offwidth, width)
         m.vis.global_.offheight = max(m.vis.global_.offheight, height)
         m.vis.quality.offsamples = 0  # no multisampling: 2x the frame rate on a software renderer
         m.vis.headlight.ambient[:] = 0.35
         m.vis.headlight.diffuse[:] = 0.6
-        self.renderer = mujoco.Renderer(m, height, width)
+        self.moving = np.flatnonzero(m.body_weldid[m.geom_bodyid] != 0 if self.root_adr is None
+                                     else m.geom_bodyid != 0)  # the figure's geoms (not stand or floor)
+        self.figure_geoms = np.flatnonzero((m.geom_contype & 1) != 0)  # everything of the figure, fixed links too
+        m.geom_group[self.figure_geoms] = FIGURE_GROUP
+        self.renderer = open_renderer(m, height, width)
         flags = self.renderer.scene.flags
         flags[mujoco.mjtRndFlag.mjRND_SHADOW] = False
         flags[mujoco.mjtRndFlag.mjRND_REFLECTION] = False
-        self.moving = m.body_weldid[m.geom_bodyid] != 0  # figure geoms (not the stand or floor)
+        self.shown = mujoco.MjvOption()
+        self.shown.geomgroup[FIGURE_GROUP] = 1
+        self.shown.sitegroup[:] = 0
+        self.skeleton_only = mujoco.MjvOption()
+        self.skeleton_only.geomgroup[FIGURE_GROUP] = 0
+        self.skeleton_only.sitegroup[:] = 0
+        self.skeleton_only.flags[mujoco.mjtVisFlag.mjVIS_TENDON] = False
         self.rgba = m.geom_rgba.copy()
-        self.camera = self._frame_camera()
+        rows = figure.safe_pose[None] if framing is None else np.asarray(framing, dtype=float)
+        self.camera = self._frame_camera(rows, roots, bones, width / height)
 
-    def _frame_camera(self) -> mujoco.MjvCamera:
+    def _pose(self, angles: np.ndarray, root: tuple[np.ndarray, float] | None) -> None:
+        """Set the servo angles and, on a free base, the root tilt with the figure's lowest point at the lift."""
         m, d = self.model, self.data
-        d.qpos[self.qadr] = np.asarray(self.figure.safe_pose, dtype=float)
-        mujoco.mj_kinematics(m, d)
-        centres, radii = d.geom_xpos[self.moving], m.geom_rbound[self.moving][:, None]
-        lo, hi = (centres - radii).min(axis=0), (centres + radii).max(axis=0)
+        d.qpos[:] = self.home
+        d.qpos[self.qadr] = angles
+        if self.root_adr is not None:
+            quat, lift = root if root is not None else (np.array([1.0, 0, 0, 0]), 0.0)
+            d.qpos[self.root_adr + 3:self.root_adr + 7] = quat
+            mujoco.mj_kinematics(m, d)
+            d.qpos[self.root_adr + 2] += lift - _lowest(m, d, self.moving)
+        mujoco.mj_fwdPosition(m, d)  # kinematics and the strings' paths
+
+    def _frame_camera(self, rows: np.ndarray, roots: RootMotion | None, bones: np.ndarray | None,
+                      aspect: float) -> mujoco.MjvCamera:
+        m, d = self.model, self.data
+        points = []
+        anchors = np.flatnonzero(m.site_bodyid == 0)  # string anchors on the stand's control bar
+        for r in np.unique(np.linspace(0, len(rows) - 1, min(FRAMING_SAMPLES, len(rows))).round().astype(int)):
+            self._pose(rows[r], None if roots is None else (roots.quats[r], float(roots.lift[r])))
+            radii = m.geom_rbound[self.moving][:, None] * 0.6
+            points += [d.geom_xpos[self.moving] - radii, d.geom_xpos[self.moving] + radii, d.site_xpos[anchors]]
+            if bones is not None:
+                points.append(bones[min(r, len(bones) - 1)].reshape(-1, 3))
+        pts = np.concatenate(points)
+        lo, hi = pts.min(axis=0), pts.max(axis=0)
         cam = mujoco.MjvCamera()
         cam.type = mujoco.mjtCamera.mjCAMERA_FREE
         cam.lookat[:] = (lo + hi) / 2
-        # fit the safe-pose bounding sphere, with room for limbs that reach out
-        half_fov = np.radians(m.vis.global_.fovy) / 2
-        cam.distance = 1.3 * float(np.linalg.norm(hi - lo)) / 2 / np.sin(half_fov)
-        cam.azimuth, cam.elevation = 160.0, -15.0
+        half = np.radians(m.vis.global_.fovy) / 2
+        half = min(half, np.arctan(np.tan(half) * aspect))
+        cam.distance = 1.05 * float(np.linalg.norm(hi - lo)) / 2 / np.sin(half)
+        cam.azimuth, cam.elevation = 150.0, -12.0
         return cam
 
-    def render(self, angles, tinted: bool = False) -> np.ndarray:
-        """One RGB frame (height, width, 3) uint8 of the figure at `angles`."""
+    def render(self, angles: np.ndarray, tinted: bool = False, *, root: tuple[np.ndarray, float] | None = None,
+               bones: np.ndarray | None = None) -> np.ndarray:
+        """One RGB frame (height, width, 3) uint8: the figure at `angles`, or with `bones` (B, 2, 3) the
+        source skeleton alone (the figure hidden)."""
         m, d = self.model, self.data
-        d.qpos[self.qadr] = angles
-        mujoco.mj_kinematics(m, d)
+        self._pose(angles, root)
         if tinted:
             m.geom_rgba[self.moving] = TINT
-        self.renderer.update_scene(d, self.camera)
+        self.renderer.update_scene(d, self.camera, self.shown if bones is None else self.skeleton_only)
         m.geom_rgba[:] = self.rgba
+        if bones is not None:
+            _add_bones(self.renderer.scene, bones)
         return self.renderer.render()
 
     def close(self) -> None:
         self.renderer.close()
 
 
-def _preview_model(figure) -> mujoco.MjModel:
-    """The figure's free-base variant when it has one (no stand in the way), else its own model."""
-    return figure.load_model(free_base=True)
+def _add_bones(scene: mujoco.MjvScene, bones: np.ndarray, width: float = 0.008) -> None:
+    """Capsules along bones (B, 2, 3) added to a scene after update_scene."""
+    for a, b in bones:
+        if scene.ngeom >= scene.maxgeom or np.linalg.norm(b - a) < 1e-6:
+            continue
+        geom = scene.geoms[scene.ngeom]
+        mujoco.mjv_initGeom(geom, mujoco.mjtGeom.mjGEOM_CAPSULE, np.zeros(3), np.zeros(3), np.eye(3).ravel(),
+                            BONE_RGBA)
+        mujoco.mjv_connector(geom, mujoco.mjtGeom.mjGEOM_CAPSULE, width, a, b)
+        scene.ngeom += 1
 
 
 def frame_indices(n_rows: int, rate_hz: float, fps: float) -> np.ndarray:
@@ -99,7 +170,7 @@ def frame_indices(n_rows: int, rate_hz: float, fps: float) -> np.ndarray:
 
 
 def render_angles(
-    figure,
+    figure: Figure,
     angles,
     out_path: str | Path,
     tint_mask=None,
@@ -111,13 +182,19 @@ def render_angles(
     compare=None,
     compare_tint=None,
     labels: tuple[str, str] = ("original", "variation"),
+    captions: Sequence[str] | None = None,
+    bones: np.ndarray | None = None,
+    roots: RootMotion | None = None,
+    free_base: bool = False,
     progress: bool = True,
 ) -> Path:
     """Render an (N, n) angle sequence (rows at `rate_hz`, default one row per video frame) to a file.
 
     The suffix picks the format: .mp4 (H.264), .gif, or .png (contact sheet of SHEET_TILES frames).
-    `tint_mask` (N,) bool tints rows (inserted postures). `compare` (M, n) renders beside the sequence, on
-    the left (labels[0]); the main sequence is on the right (labels[1]).
+    `tint_mask` (N,) bool tints rows (inserted postures); `captions` (N,) is drawn at the foot of each frame
+    (default: the time). `compare` (M, n) angles or `bones` (N, B, 2, 3) source bones render on the left
+    (labels[0]), the main sequence on the right (labels[1]). `free_base` renders the free-base model, its
+    root following `roots` (N rows).
     """
     out = Path(out_path)
     if out.suffix.lower() not in FORMATS:
@@ -125,7 +202,9 @@ def render_angles(
     angles = np.asarray(angles, dtype=float)
     rate = fps if rate_hz is None else float(rate_hz)
     tint = np.zeros(len(angles), bool) if tint_mask is None else np.asarray(tint_mask, bool)
+    captions = [f"{i / rate:6.2f} s" for i in range(len(angles))] if captions is None else captions
     rows = frame_indices(len(angles), rate, fps)
+    crows = rows
     if compare is not None:
         compare = np.asarray(compare, dtype=float)
         ctint = np.zeros(len(compare), bool) if compare_tint is None else np.asarray(compare_tint, bool)
@@ -138,31 +217,45 @@ def render_angles(
     else:
         pick = np.arange(len(rows))
     even = lambda v: int(v) + int(v) % 2  # noqa: E731  (H.264 4:2:0 needs even sizes)
-    renderer = FigureRenderer(figure, even(width), even(height))
+    framing = angles if compare is None else np.concatenate([angles, compare])
+    renderer = FigureRenderer(figure, even(width), even(height), free_base=free_base, framing=framing,
+                              roots=roots, bones=bones)
     out.parent.mkdir(parents=True, exist_ok=True)
     try:
         with _progress(progress, len(pick), f"rendering {out.name}") as advance:
-            def frames():
+            def frames() -> Iterator[np.ndarray]:
                 for k in pick:
-                    img = renderer.render(angles[rows[k]], bool(tint[rows[k]]))
+                    r = rows[k]
+                    root = None if roots is None else (roots.quats[r], float(roots.lift[r]))
+                    img = _caption(renderer.render(angles[r], bool(tint[r]), root=root), captions[r])
                     if compare is not None:
                         left = renderer.render(compare[crows[k]], bool(ctint[crows[k]]))
-                        img = np.hstack([_label(left, labels[0]), _label(img, labels[1])])
+                        img = np.hstack([_caption(left, labels[0], top=True), _caption(img, labels[1], top=True)])
+                    elif bones is not None:
+                        left = renderer.render(angles[r], bones=bones[r])
+                        img = np.hstack([_caption(left, labels[0], top=True), _caption(img, labels[1], top=True)])
                     advance()
                     yield img
-            _write(out, frames(), fps, [rows[k] / rate for k in pick])
+            _write(out, frames(), fps)
     finally:
         renderer.close()
     return out
 
 
-def _label(img: np.ndarray, text: str, at: tuple[int, int] = (4, 2)) -> np.ndarray:
+def _caption(img: np.ndarray, text: str, top: bool = False) -> np.ndarray:
+    """The frame with `text` drawn on a dark band at its foot (or at its top)."""
     pil = Image.fromarray(img)
-    ImageDraw.Draw(pil).text(at, text, fill=(255, 255, 255), stroke_width=1, stroke_fill=(0, 0, 0))
+    draw = ImageDraw.Draw(pil)
+    size = max(9, img.shape[0] // 18)
+    font = ImageFont.load_default(size=size)
+    band = size + 6
+    y = 0 if top else img.shape[0] - band
+    draw.rectangle([0, y, img.shape[1], y + band], fill=(20, 20, 24))
+    draw.text((4, y + 2), text, fill=(255, 255, 255), font=font)
     return np.asarray(pil)
 
 
-def _write(out: Path, frames: Iterator[np.ndarray], fps: float, times: list[float]) -> None:
+def _write(out: Path, frames: Iterator[np.ndarray], fps: float) -> None:
     """Write frames as they come (.mp4 streams; a .gif or contact sheet is assembled at the end)."""
     suffix = out.suffix.lower()
     if suffix == ".mp4":
@@ -179,8 +272,8 @@ def _write(out: Path, frames: Iterator[np.ndarray], fps: float, times: list[floa
         h, w = tiles[0].shape[:2]
         cols = min(SHEET_COLUMNS, len(tiles))
         sheet = Image.new("RGB", (cols * w, -(-len(tiles) // cols) * h), "white")
-        for i, (f, t) in enumerate(zip(tiles, times)):
-            sheet.paste(Image.fromarray(_label(f, f"t = {t:.2f} s", (4, h - 14))), ((i % cols) * w, (i // cols) * h))
+        for i, f in enumerate(tiles):
+            sheet.paste(Image.fromarray(f), ((i % cols) * w, (i // cols) * h))
         sheet.save(out)
 
 
@@ -205,13 +298,13 @@ class _progress:
             self.bar.stop()
 
 
-def view_angles(figure, angles, rate_hz: float, tint_mask=None) -> None:
+def view_angles(figure: Figure, angles, rate_hz: float, tint_mask=None) -> None:
     """Play a sequence in the interactive MuJoCo viewer (needs a display; check `has_display()` first)."""
     import mujoco.viewer
 
     if not has_display():
         raise RuntimeError("no display: the MuJoCo viewer would end the process")
-    model = _preview_model(figure)
+    model = figure.load_model()
     data = mujoco.MjData(model)
     qadr = np.asarray(figure.qpos_addresses(model), dtype=int)
     moving = model.body_weldid[model.geom_bodyid] != 0

@@ -35,6 +35,7 @@ class Keyframes:
     tempo: float  # keyframes per minute at the piece's own pace
     inserted: np.ndarray  # (K,) bool: bridged corpus postures
     original: np.ndarray | None = None  # (K0, n) source keyframes in source order (records only)
+    postures: Motion | None = None  # (K) the skeleton postures played, in order (previews draw and root them)
 
     def __len__(self) -> int:
         return len(self.angles)
@@ -54,9 +55,11 @@ def _source(path: Path, figure, spec: str) -> Keyframes:
     frames = select_keyframes(motion, spec)
     gaps = np.diff(frames).astype(float)
     mean_gap = float(gaps.mean())
-    angles = _retarget(figure, motion.select(frames), path)
+    postures = motion.select(frames)
+    angles = _retarget(figure, postures, path)
     beats = np.concatenate([[1.0], gaps / mean_gap])
-    return Keyframes(str(path), angles, beats, 60.0 / (mean_gap * motion.frame_time), np.zeros(len(frames), bool))
+    return Keyframes(str(path), angles, beats, 60.0 / (mean_gap * motion.frame_time), np.zeros(len(frames), bool),
+                     postures=postures)
 
 
 def _record(path: Path, figure) -> Keyframes:
@@ -75,7 +78,7 @@ def _record(path: Path, figure) -> Keyframes:
     tempo = 60.0 / (float(np.diff(key_frames).mean()) * float(src["frame_time"]))
     angles = _retarget(figure, sequence, path)
     original = _retarget(figure, motion.select(key_frames), path)
-    return Keyframes(str(path), angles, keys.beats, tempo, keys.inserted, original)
+    return Keyframes(str(path), angles, keys.beats, tempo, keys.inserted, original, sequence)
 
 
 def _corpus_posture(corpus: dict, motion: Motion, cache: dict[str, Motion], path: Path,
