@@ -12,6 +12,16 @@ import math
 from dataclasses import dataclass
 
 
+def finite_number(value: object) -> bool:
+    """An int or float (not a bool) that is a finite double (a 400-digit integer is not)."""
+    if isinstance(value, bool) or not isinstance(value, (int, float)):
+        return False
+    try:
+        return math.isfinite(value)
+    except OverflowError:
+        return False
+
+
 @dataclass(frozen=True)
 class Bound:
     """A closed (or, with ``open_lo``, half-open) interval of finite numbers, optionally integers."""
@@ -29,10 +39,9 @@ class Bound:
 
     def problem(self, value: object) -> str | None:
         """Why ``value`` (a number from a file) is refused, or None when it is in range."""
-        if isinstance(value, bool) or not isinstance(value, int if self.integer else (int, float)):
-            return f"must be {self.describe()}, got {value!r}"
-        if not math.isfinite(value) or value < self.lo or value > self.hi or (self.open_lo and value == self.lo):
-            return f"must be {self.describe()}, got {value!r}"
+        if self.integer and not isinstance(value, int) or not finite_number(value) \
+                or value < self.lo or value > self.hi or (self.open_lo and value == self.lo):
+            return f"must be {self.describe()}, got {str(value)[:40]}"
         return None
 
     def option(self, text: str) -> int | float:

@@ -10,11 +10,14 @@ from __future__ import annotations
 
 import math
 import tomllib
-from collections.abc import Callable, Mapping
+from collections.abc import Callable, Iterator, Mapping
+from contextlib import contextmanager
 from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Any
 
+from chaoperform import bounds
+from chaoperform.bounds import Bound, finite_number
 from chaoperform.errors import InputError
 from chaoperform.resources import Kind, available, resolve
 
@@ -158,12 +161,16 @@ class _Checker:
             ok_type = isinstance(value, int) if integer else isinstance(value, (int, float))
             if isinstance(value, bool) or not ok_type:
                 raise self.fail(where, f"must be {'an integer' if integer else 'a number'}, got {value!r}")
-            if not math.isfinite(value) or value < lo or value > hi or (open_lo and value == lo):
+            if not finite_number(value) or value < lo or value > hi or (open_lo and value == lo):
                 bound = f"> {lo}" if open_lo else f">= {lo}"
                 raise self.fail(where, f"must be {bound}" + (f" and <= {hi}" if hi < math.inf else "")
-                                + f", got {value!r}")
+                                + f", got {str(value)[:40]}")
             return value if integer else float(value)
         return check
+
+    def bounded(self, bound: Bound) -> Validator:
+        """A number in one of the documented ranges of chaoperform.bounds (the CLI checks the same)."""
+        return self.number(bound.lo, bound.hi, bound.integer, bound.open_lo)
 
     def string(self, choices: tuple[str, ...] = (), allow_empty: bool = True) -> Validator:
         def check(value: Any, where: str) -> str:
@@ -192,9 +199,32 @@ class _Checker:
         return Path(self.string(allow_empty=False)(value, where))
 
 
+# The CLI options the variation code names in its errors -> the show keys that set them.
+OPTION_KEYS = {"--step": "variation.step", "--transient": "variation.transient", "--skip": "variation.skip",
+               "--system": "variation.system", "--param": "variation.params",
+               "--perturb": "variation.perturbation", "--faithful-for": "variation.faithful_for"}
+
+
+@contextmanager
+def variation_errors(show: Show) -> Iterator[None]:
+    """Re-raise the variation code's errors (which name CLI options) naming the show file and its keys."""
+    try:
+        yield
+    except InputError as err:
+        if err.source not in OPTION_KEYS:
+            raise
+        message = err.message
+        for option, key in OPTION_KEYS.items():
+            message = message.replace(option, key)
+        diverged = err.source == "--system" and "--step" in err.message
+        raise InputError(show.path, OPTION_KEYS["--step" if diverged else err.source], message) from None
+
+
 def load_show(path: str | Path) -> Show:
     """Read and validate a show file; every problem is an InputError naming the key."""
     path = resolve(Kind.SHOW, path)
+    if path.is_dir():
+        raise InputError(path, None, "is a folder, not a show file")
     if not path.is_file():
         known = ", ".join(found.name for found in available(Kind.SHOW))
         raise InputError(path, None, f"no such show file (shows by name: {known})")
@@ -233,7 +263,7 @@ def _duration(c: _Checker) -> Validator:
             return None
         if isinstance(value, str):
             raise c.fail(where, f"{value!r}: give seconds (a number > 0) or \"endless\"")
-        return c.number(0.0, open_lo=True)(value, where)
+        return c.bounded(bounds.DURATION)(value, where)
     return check
 
 
@@ -271,7 +301,7 @@ def _pieces(c: _Checker, data: Any) -> dict[str, PieceSpec]:
 def _keyframes(c: _Checker) -> Validator:
     def check(value: Any, where: str) -> str:
         if isinstance(value, (int, float)) and not isinstance(value, bool):
-            return str(c.number(0.0, open_lo=True)(value, where))
+            return str(c.bounded(bounds.KEYFRAME_RATE)(value, where))
         text = c.string(allow_empty=False)(value, where)
         if text not in ("all", "auto"):
             raise c.fail(where, f"{text!r}: use \"all\", \"auto\" or a rate in Hz such as 4")
@@ -302,9 +332,9 @@ def _variation(c: _Checker, data: Any) -> VariationSpec:
 
     t = c.table(data, "variation", {
         "system": (c.string(allow_empty=False), "lorenz"), "params": (params, {}),
-        "perturbation": (perturbation, None), "faithful_for": (c.number(0.0, open_lo=True), None),
-        "skip": (c.number(0, integer=True), 8), "step": (c.number(0.0, open_lo=True), 0.01),
-        "transient": (c.number(0, integer=True), 1000), "seed": (c.number(0, integer=True), 0),
+        "perturbation": (perturbation, None), "faithful_for": (c.bounded(bounds.FAITHFUL_FOR), None),
+        "skip": (c.bounded(bounds.SKIP), 8), "step": (c.bounded(bounds.STEP), 0.01),
+        "transient": (c.bounded(bounds.TRANSIENT), 1000), "seed": (c.bounded(bounds.SEED), 0),
         "cue_perturbation": (c.number(0.0, open_lo=True), 0.05),
     })
     if t["perturbation"] is not None and t["faithful_for"] is not None:
@@ -326,7 +356,7 @@ def _check_system(c: _Checker, name: str, params: Mapping[str, float]) -> None:
 
 
 def _tempo(c: _Checker, data: Any) -> TempoSpec:
-    positive = c.number(0.0, open_lo=True)
+    positive = c.bounded(bounds.TEMPO)
 
     def pair(value: Any, where: str) -> tuple[float, float]:
         if not (isinstance(value, list) and len(value) == 2):
@@ -358,14 +388,14 @@ def _tempo(c: _Checker, data: Any) -> TempoSpec:
 def _bus(c: _Checker, data: Any) -> BusSpec:
     t = c.table(data, "bus", {
         "backend": (c.string(BACKENDS), "sim"), "port": (c.string(allow_empty=False), None),
-        "baud": (c.number(1, integer=True), None),
+        "baud": (c.bounded(bounds.BAUD), None),
     })
     return BusSpec(**t)
 
 
 def _control(c: _Checker, data: Any) -> ControlSpec:
     t = c.table(data, "control", {
-        "rate_hz": (c.number(10.0, 1000.0), 100.0), "lookahead": (c.number(2, 256, integer=True), 6),
+        "rate_hz": (c.bounded(bounds.CONTROL_RATE), 100.0), "lookahead": (c.number(2, 256, integer=True), 6),
         "state_every": (c.number(1, 1000, integer=True), 5), "spin_us": (c.number(0.0, 5000.0), 200.0),
         "realtime": (c.boolean, True),
     })
@@ -379,10 +409,11 @@ def _safety(c: _Checker, data: Any) -> SafetySpec:
     fraction = c.number(0.0, 1.0, open_lo=True)
     fields: dict[str, tuple[Validator, Any]] = {
         "soft_start_speed": (fraction, 0.25), "safe_pose_speed": (fraction, 0.25),
-        "derate_tempo": (fraction, 0.5), "rearm_window": (c.number(0.0), 0.0),
-        "stale_timeout": (c.number(0.0, open_lo=True), None),
+        "derate_tempo": (fraction, 0.5), "rearm_window": (c.bounded(bounds.REARM_WINDOW), 0.0),
+        "stale_timeout": (c.bounded(bounds.STALE_TIMEOUT), None),
     }
-    fields.update({k: (c.number(0.0, open_lo=True), None) for k in THRESHOLDS})
+    fields.update({k: (c.bounded(bounds.TEMPERATURE if k.startswith("temperature") else bounds.LOAD), None)
+                   for k in THRESHOLDS})
     t = c.table(data, "safety", fields)
     thresholds = {k: t.pop(k) for k in THRESHOLDS}
     return SafetySpec(thresholds={k: v for k, v in thresholds.items() if v is not None}, **t)
@@ -391,7 +422,7 @@ def _safety(c: _Checker, data: Any) -> SafetySpec:
 def _osc(c: _Checker, data: Any) -> OscSpec:
     t = c.table(data, "osc", {
         "enabled": (c.boolean, True), "host": (c.string(allow_empty=False), "127.0.0.1"),
-        "port": (c.number(0, 65535, integer=True), 9000),
+        "port": (c.bounded(bounds.PORT), 9000),
     })
     return OscSpec(**t)
 

@@ -49,7 +49,7 @@ def write(tmp_path, text: str):
 @pytest.mark.parametrize("extra, field, words", [
     ("[show2]\n", "show2", "unknown key"),
     ("[tempo]\nkeyframes_per_minut = 30\n", "tempo.keyframes_per_minut", "unknown key"),
-    ("[tempo]\nkeyframes_per_minute = -3\n", "tempo.keyframes_per_minute", "> 0"),
+    ("[tempo]\nkeyframes_per_minute = -3\n", "tempo.keyframes_per_minute", ">= 0.1"),
     ("[tempo]\nkeyframes_per_minute = 30\nbpm = 120\n", "tempo.bpm", "not both"),
     ("[tempo]\nkeyframes_per_minute = 30\nrange = [40.0, 90.0]\n", "tempo.range", "contain"),
     ("[bus]\nbackend = \"usb\"\n", "bus.backend", "one of"),

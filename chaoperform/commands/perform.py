@@ -29,6 +29,7 @@ from dataclasses import replace
 from pathlib import Path
 
 from chaoperform.chaos.systems import system_names
+from chaoperform import bounds
 from chaoperform.errors import InputError
 from chaoperform.live.cues.base import CueBoard, CueInput
 from chaoperform.live.cues.keyboard import KeyboardInput
@@ -38,7 +39,8 @@ from chaoperform.live.driver import PieceDriver
 from chaoperform.live.lookahead import Lookahead
 from chaoperform.live.runtime import Settings
 from chaoperform.live.session import Session, run_session
-from chaoperform.show import BACKENDS, Show, load_show
+from chaoperform.outputs import check_target
+from chaoperform.show import BACKENDS, Show, load_show, variation_errors
 
 
 def configure(parser: argparse.ArgumentParser) -> None:
@@ -46,7 +48,8 @@ def configure(parser: argparse.ArgumentParser) -> None:
     add_overrides(parser)
     parser.add_argument("--duration", type=_duration, metavar="SECONDS",
                         help="stop (safely) after this many seconds; 'endless' runs until stopped")
-    parser.add_argument("--osc-port", type=int, metavar="PORT", help="UDP port for OSC cues (0 = any free port)")
+    parser.add_argument("--osc-port", type=bounds.PORT.option, metavar="PORT",
+                        help="UDP port for OSC cues (0 = any free port)")
     parser.add_argument("--no-osc", action="store_true", help="do not listen for OSC cues")
 
 
@@ -54,22 +57,27 @@ def add_overrides(parser: argparse.ArgumentParser) -> None:
     """Options perform and replay share."""
     parser.add_argument("--backend", choices=BACKENDS, help="bus back end (default: the show's, sim in the demo)")
     parser.add_argument("--port", help="serial port of the bus, e.g. /dev/ttyUSB0 or an emulator's pty")
-    parser.add_argument("--baud", type=int, help="baud rate (default: the figure's)")
+    parser.add_argument("--baud", type=bounds.BAUD.option, help="baud rate (default: the figure's)")
     parser.add_argument("--log", type=Path, metavar="FILE", help="JSON-lines log (default: the show's)")
     parser.add_argument("--preview", type=Path, metavar="FILE", help="preview video .mp4/.gif/.png (default: the show's)")
     parser.add_argument("--no-preview", action="store_true", help="do not render a preview after the show")
 
 
 def _duration(text: str) -> float | str:
+    """Seconds within bounds.DURATION (the rule of show.duration) or 'endless'."""
     if text == "endless":
         return text
     try:
-        value = float(text)
-    except ValueError:
-        raise argparse.ArgumentTypeError(f"{text!r}: give seconds (> 0) or 'endless'") from None
-    if not value > 0:
-        raise argparse.ArgumentTypeError(f"{text!r}: give seconds (> 0) or 'endless'")
-    return value
+        return bounds.DURATION.option(text)
+    except argparse.ArgumentTypeError as err:
+        raise argparse.ArgumentTypeError(f"{err}, or 'endless'") from None
+
+
+def writable_outputs(log: Path, preview: Path | None, from_options: argparse.Namespace) -> None:
+    """Refuse, before anything moves, a log or preview that could not be written (a folder, a device, no folder)."""
+    check_target(log, "--log" if from_options.log else "show.log", create_folder=True)
+    if preview is not None:
+        check_target(preview, "--preview" if from_options.preview else "show.preview", create_folder=True)
 
 
 def settings_for(show: Show, figure) -> Settings:
@@ -86,11 +94,10 @@ def session_for(show: Show, figure, args: argparse.Namespace, settings: Settings
     backend = args.backend or show.bus.backend
     if args.port and backend == "sim":
         raise InputError("--port", None, "the simulated figure has no port: add --backend dynamixel or feetech")
-    if args.baud is not None and args.baud <= 0:
-        raise InputError("--baud", None, f"must be a positive baud rate, got {args.baud}")
     preview = None if args.no_preview else (args.preview or show.preview)
     if preview is not None and preview.suffix.lower() not in (".mp4", ".gif", ".png"):
         raise InputError("--preview", None, f"{preview}: use an .mp4, .gif or .png file")
+    writable_outputs(args.log or show.log, preview, args)
     return Session(title, figure, backend, args.port or show.bus.port, args.baud or show.bus.baud,
                    args.log or show.log, preview, settings)
 
@@ -104,7 +111,8 @@ def run(args: argparse.Namespace) -> int:
         show = replace(show, duration=None if args.duration == "endless" else args.duration)
     figure = load_figure(show.figure)
     session = session_for(show, figure, args, settings_for(show, figure), show.title)
-    pieces = load_pieces(show, figure)
+    with variation_errors(show):
+        pieces = load_pieces(show, figure)
     board = CueBoard()
     inputs: list[CueInput] = []
     if show.osc.enabled and not args.no_osc:
