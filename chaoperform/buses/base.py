@@ -21,6 +21,8 @@ from abc import ABC, abstractmethod
 from collections.abc import Iterable, Mapping, Sequence
 from dataclasses import dataclass, field
 
+from chaoperform.buses.protection import Protection, protections
+
 
 class BusError(Exception):
     """Base of all bus failures."""
@@ -138,6 +140,16 @@ class Bus(ABC):
         """Torque Enable read back from each servo; a servo that did not answer is missing from the result.
         Back ends that cannot read it back raise BusError."""
         raise BusError(f"the {self.kind} back end cannot read torque back")
+
+    def protect(self, limits: Mapping[int, Protection]) -> list[str]:
+        """Write servo-side protections (position limits, speed, acceleration; buses/protection.py) where the
+        servos have them, torque off for EEPROM writes, verified by read-back; returns what was changed.
+        Back ends without such registers: no-op."""
+        return []
+
+    def configure_protection(self, figure) -> list[str]:
+        """`protect` with what the figure asks for: call at start, before torque on."""
+        return self.protect(protections(figure))
 
     def reboot(self, servo_id: int) -> None:
         raise NotImplementedError(f"{self.kind} servos cannot be rebooted over the bus")

@@ -25,6 +25,7 @@ from pathlib import Path
 from typing import IO, Any, TypeVar
 
 from chaoperform.buses.base import Bus, BusError, BusTimeout, ServoInfo, ServoState
+from chaoperform.buses.protection import Protection
 from chaoperform.errors import InputError
 from chaoperform.jsonlines import read_objects
 
@@ -131,6 +132,10 @@ class RecordBus(Bus):
 
     def reboot(self, servo_id: int) -> None:
         self._command("reboot", lambda bus: bus.reboot(servo_id), id=int(servo_id))
+
+    def protect(self, limits: Mapping[int, Protection]) -> list[str]:
+        self._log("protect", servos={str(i): dataclasses.asdict(p) for i, p in limits.items()})
+        return self.inner.protect(limits) if self.inner is not None else []
 
     def _inner_or_dry(self) -> Bus:
         return self.inner if self.inner is not None else _DryRun(self._positions, self._torque)

@@ -48,6 +48,20 @@ class SafeSetpoint:
         return dict(zip((int(i) for i in figure.ids), (int(t) for t in figure.to_ticks(self.angles))))
 
 
+    def toward(self, other: "SafeSetpoint", max_step: np.ndarray) -> "SafeSetpoint":
+        """The point of the segment from this setpoint to `other` (a later one of the same gate) that moves no
+        joint by more than `max_step` (rad, per joint): `other` itself when within reach. The servos sweep that
+        segment anyway on their way from one gated setpoint to the next, so nothing new is posed."""
+        if other.figure != self.figure:
+            raise ValueError(f"setpoints of figures {self.figure!r} and {other.figure!r} do not share a segment")
+        step = other.angles - self.angles
+        reach = np.abs(step)
+        fraction = float(np.min(np.divide(max_step, reach, out=np.ones_like(reach), where=reach > max_step),
+                                initial=1.0))
+        if fraction >= 1.0:
+            return other
+        return _mint(self.angles + max(fraction, 0.0) * step, other.time, self.figure)
+
 def _mint(angles: np.ndarray, t: float | None, figure: str) -> SafeSetpoint:
     angles = np.array(angles, dtype=float)
     angles.flags.writeable = False

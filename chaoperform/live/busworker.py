@@ -1,12 +1,23 @@
 """The bus worker: a thread that owns all bus traffic during a show, fed with gated setpoints only.
 
-The control loop hands over the latest `SafeSetpoint` (a one-slot mailbox: the loop never blocks on the
-wire) and queues commands (torque on/off, a state read); the worker writes the goals in one sync write,
-reads servo state every few ticks, and reports. Anything that is not a SafeSetpoint is refused with a
-TypeError: the gate is the only road to the bus. Bus errors are kept for the loop, which takes the stop
-path: a port lost or a hardware error at once, timeouts and corrupt replies after `max_retries` in a row.
-If no fresh setpoint arrives for `stale_timeout` while running, the worker writes nothing more (the servos
-hold their last goal) and reports a stale hold until setpoints resume.
+The control loop queues each tick's `SafeSetpoint` (it never blocks on the wire) and queues commands
+(torque on/off, a state read); anything that is not a SafeSetpoint is refused with a TypeError: the gate
+is the only road to the bus. The worker is the last layer before the wire, and holds two rules:
+
+- No jump: no goal written to a servo differs from the previous goal written to it by more than its max
+  speed x the time since that write (capped at one control period), plus one tick of rounding. A worker that
+  fell behind (a slow read, a stalled bus) walks the queued setpoints in order, as far as that bound
+  reaches, stepping part of the way along the segment to the next one (`SafeSetpoint.toward`): every goal
+  lies on the path of consecutive gated setpoints, which the servos sweep anyway, so nothing unchecked by
+  the gate is posed. A "goals" command is a reset (arming, torque off) and is written as given.
+- Writes first: one SYNC_WRITE per tick (no reply); a state read every `state_every` ticks is one quick
+  attempt (`Bus.read_state(timeout_ms=...)`, about one period), never retried in the tick and never
+  waited for while the line settles after a failure: a lost or corrupt reply is skipped and the read tried
+  again on the next tick. A servo silent for long is the runtime's business (its status timeout).
+
+Faults kept for the loop, which takes the stop path: a port lost or a hardware error at once; other bus
+errors after `max_retries` in a row. If no fresh setpoint arrives for `stale_timeout` while running, the
+worker writes nothing more (the servos hold their last goal) and reports a stale hold until setpoints resume.
 """
 
 from __future__ import annotations
@@ -17,8 +28,14 @@ from collections import deque
 from collections.abc import Callable
 from dataclasses import dataclass
 
-from chaoperform.buses.base import Bus, BusError, HardwareError, PortLost, ServoState
+import numpy as np
+
+from chaoperform.buses.base import (Bus, BusError, BusTimeout, CorruptReply, HardwareError, LineSettling, PortLost,
+                                    ServoState)
 from chaoperform.figure.gate import SafeSetpoint
+
+PATH_SECONDS = 2.0      # queued setpoints kept while behind (the runtime stops a show long before)
+SPEED_TOLERANCE = 1e-6  # relative: a setpoint the gate let through at exactly max speed is not cut short
 
 
 @dataclass(frozen=True)
@@ -31,7 +48,8 @@ class Written:
 
 class BusWorker:
     def __init__(self, bus: Bus, figure, state_every: int = 5, stale_timeout: float = 0.5,
-                 max_retries: int = 3, on_written: Callable[[Written], None] | None = None) -> None:
+                 max_retries: int = 3, on_written: Callable[[Written], None] | None = None, *,
+                 rate_hz: float = 100.0) -> None:
         self.bus = bus
         self.figure = figure
         self.ids = [int(i) for i in figure.ids]
@@ -39,17 +57,27 @@ class BusWorker:
         self.stale_timeout = float(stale_timeout)
         self.max_retries = max_retries
         self.on_written = on_written
-        self._slot: tuple[SafeSetpoint, int] | None = None
+        self.period = 1.0 / float(rate_hz)
+        self.read_timeout_ms = 1000.0 * self.period    # a failed read costs at most about one tick
+        self.max_speed = np.asarray(figure.max_speed, dtype=float)
+        self._path: deque[tuple[SafeSetpoint, int]] = deque(maxlen=max(2, int(PATH_SECONDS * rate_hz)))
         self._commands: deque[tuple[str, object, threading.Event]] = deque()
         self._lock = threading.Lock()
         self._wake = threading.Event()
         self._running = True
+        self._last: SafeSetpoint | None = None   # the last setpoint written
+        self._last_sent = 0.0
+        self._stepping = False                   # the last write was a step of the show (not a reset)
         self.states: dict[int, ServoState] = {}
         self.states_time = 0.0
+        self.torque: dict[int, bool] | None = None   # the last "read_torque" command's answer
         self.fault: BusError | None = None
         self.errors = 0          # bus errors seen (retried or not)
-        self.superseded = 0      # setpoints replaced in the mailbox before they were written
+        self.superseded = 0      # setpoints that arrived before the previous one was written
         self.writes = 0
+        self.step_limited = 0    # writes that stopped short of the newest setpoint (the no-jump bound)
+        self.read_failures = 0   # state reads lost (timeout, corrupt reply), skipped and tried again
+        self.longest_gap_s = 0.0  # longest time between two goal writes while setpoints were coming
         self.stale = False
         self.stale_events = 0
         self.resting = True      # no setpoints expected (before the first one, and once the show has stopped)
@@ -61,29 +89,27 @@ class BusWorker:
         self._thread.start()
 
     def submit(self, setpoint: SafeSetpoint, tick: int) -> None:
-        """The goals for this tick (replacing an unwritten older one, which is counted as superseded)."""
+        """The goals for this tick, queued behind any not yet written (counted as superseded)."""
         if not isinstance(setpoint, SafeSetpoint):
             raise TypeError(f"the bus takes only SafeSetpoints from the safety gate, not {type(setpoint).__name__}")
         with self._lock:
-            if self._slot is not None:
+            if self._path:
                 self.superseded += 1
-            self._slot = (setpoint, tick)
+            self._path.append((setpoint, tick))
+            self._last_fresh = time.perf_counter()
         self.resting = False
         self._wake.set()
 
     def command(self, kind: str, arg: object = None) -> threading.Event:
-        """Queue, in order: "goals" (arg: a SafeSetpoint), "torque_on" / "torque_off" (arg: ids) or "read".
+        """Queue, in order: "goals" (arg: a SafeSetpoint, written as given: a reset for arming), "torque_on" /
+        "torque_off" / "read_torque" (arg: ids) or "read".
 
-        The event is set once it is done. Everything runs in the order given: a setpoint still in the
-        mailbox is written before the command.
+        The event is set once it is done. Commands run after the goal write of the worker's next turn.
         """
         if kind == "goals" and not isinstance(arg, SafeSetpoint):
             raise TypeError(f"the bus takes only SafeSetpoints from the safety gate, not {type(arg).__name__}")
         done = threading.Event()
         with self._lock:
-            if self._slot is not None:
-                self._commands.append(("goals", self._slot[0], threading.Event()))
-                self._slot = None
             self._commands.append((kind, arg, done))
         self._wake.set()
         return done
@@ -97,11 +123,21 @@ class BusWorker:
     def _run(self) -> None:
         failures = {"write": 0, "read": 0, "command": 0}     # consecutive failures per kind of transaction
         since_read = 0
+        read_due = False
         stage = "command"
         while self._running:
-            self._wake.wait(self.stale_timeout)
+            self._wake.wait(self.period if self._path else self.stale_timeout)
             self._wake.clear()
             try:
+                stage = "write"
+                if self._step():
+                    failures["write"] = 0
+                    since_read += 1
+                    read_due = read_due or since_read >= self.state_every
+                elif self._running and not self.resting and time.perf_counter() - self._last_fresh > self.stale_timeout:
+                    if not self.stale:
+                        self.stale = True
+                        self.stale_events += 1
                 stage = "command"
                 while self._commands:
                     kind, arg, done = self._commands[0]
@@ -110,23 +146,12 @@ class BusWorker:
                     finally:
                         self._commands.popleft()
                         done.set()
-                with self._lock:
-                    slot, self._slot = self._slot, None
                 failures["command"] = 0
-                if slot is not None:
-                    stage = "write"
-                    self._write(*slot)
-                    failures["write"] = 0
-                    since_read += 1
-                    if since_read >= self.state_every:
-                        since_read = 0
-                        stage = "read"
-                        self._read()
-                        failures["read"] = 0
-                elif self._running and not self.resting and time.perf_counter() - self._last_fresh > self.stale_timeout:
-                    if not self.stale:
-                        self.stale = True
-                        self.stale_events += 1
+                if read_due:
+                    stage = "read"
+                    since_read = 0
+                    read_due = not self._quick_read()
+                    failures["read"] = 0
             except (PortLost, HardwareError) as err:
                 self.errors += 1
                 self.fault = self.fault or err
@@ -138,27 +163,68 @@ class BusWorker:
 
     def _do(self, kind: str, arg: object) -> None:
         if kind == "goals":
+            with self._lock:
+                self._path.clear()
             self.bus.write_goals(arg.goals(self.figure))
+            self._last, self._last_sent, self._stepping = arg, time.perf_counter(), False
         elif kind == "torque_on":
             self.bus.set_torque(arg or self.ids, True)
         elif kind == "torque_off":
             self.bus.set_torque(arg or self.ids, False)
         elif kind == "read":
             self._read()
+        elif kind == "read_torque":
+            self.torque = self.bus.read_torque(arg or self.ids)
         else:
             raise ValueError(f"unknown bus command {kind!r}")
 
-    def _write(self, setpoint: SafeSetpoint, tick: int) -> None:
-        sent = time.perf_counter()
-        self.bus.write_goals(setpoint.goals(self.figure))
+    def _step(self) -> bool:
+        """Write the furthest point along the queued setpoints that the no-jump bound allows; False: none queued."""
+        now = time.perf_counter()
+        with self._lock:
+            if not self._path:
+                return False
+            if self._last is None:
+                target, tick = self._path[-1]
+                self._path.clear()
+            else:
+                elapsed = min(now - self._last_sent, self.period) * (1.0 + SPEED_TOLERANCE)
+                target, tick = self._reach(self.max_speed * elapsed)
+        if self._stepping and not self.stale:
+            self.longest_gap_s = max(self.longest_gap_s, now - self._last_sent)
+        self.bus.write_goals(target.goals(self.figure))
+        self._last, self._last_sent, self._stepping = target, now, True
         self.writes += 1
-        self._last_fresh = time.perf_counter()
         self.stale = False
         if self.on_written is not None:
-            self.on_written(Written(tick, sent))
+            self.on_written(Written(tick, now))
+        return True
 
-    def _read(self) -> None:
-        states = self.bus.read_state(self.ids)
+    def _reach(self, budget: np.ndarray) -> tuple[SafeSetpoint, int]:
+        """Consume queued setpoints within `budget` (rad per joint) of the last write; step toward the next."""
+        origin = self._last.angles
+        target, tick = self._last, self._path[0][1]
+        while self._path and np.all(np.abs(self._path[0][0].angles - origin) <= budget):
+            target, tick = self._path.popleft()
+        if self._path:
+            self.step_limited += 1
+            if target is self._last:
+                target, tick = target.toward(self._path[0][0], budget), self._path[0][1]
+        return target, tick
+
+    def _quick_read(self) -> bool:
+        """One quick state read; False when it was skipped or lost (it is tried again on the next tick)."""
+        try:
+            self._read(self.read_timeout_ms)
+        except LineSettling:
+            return False
+        except (BusTimeout, CorruptReply):
+            self.errors += 1
+            self.read_failures += 1
+            return False
+        return True
+
+    def _read(self, timeout_ms: float | None = None) -> None:
+        states = self.bus.read_state(self.ids, timeout_ms=timeout_ms)
         self.states = states
         self.states_time = time.perf_counter()
-

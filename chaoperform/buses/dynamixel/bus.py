@@ -20,6 +20,7 @@ decoded here from the control table. On top:
 
 from __future__ import annotations
 
+import math
 import time
 from collections.abc import Iterable, Mapping
 
@@ -29,6 +30,7 @@ from chaoperform.buses.base import BusTimeout, CommandRejected, HardwareError, S
 from chaoperform.buses.control_table import ModelSpec
 from chaoperform.buses.dynamixel import models
 from chaoperform.buses.dynamixel.protocol import CODES, ERR_ALERT
+from chaoperform.buses.protection import Protection
 from chaoperform.buses.sdk_bus import SETTLE_MS, SdkBus
 from chaoperform.buses.serial_port import DEFAULT_TIMEOUT_MS, CheckedPort
 from chaoperform.errors import InputError
@@ -38,6 +40,7 @@ SDK_BAUDS = (9600, 19200, 38400, 57600, 115200, 230400, 460800, 500000, 576000, 
 STATE = {2.0: ("Present_Current", "Present_Temperature"), 1.0: ("Present_Position", "Present_Temperature")}
 SHUTDOWN_DEFAULT = {2.0: ("overheat", "electrical shock", "overload"), 1.0: ("overheat", "overload")}
 # EEPROM limits configure() keeps at or below the model's factory value.
+PROFILE_ACCEL_UNIT = 214.577   # rev/min^2 per Profile_Acceleration unit (X series e-Manual)
 PROTECTION_CAPS = {2.0: ("Temperature_Limit", "Max_Voltage_Limit", "PWM_Limit", "Current_Limit", "Velocity_Limit"),
                    1.0: ("Temperature_Limit", "Max_Voltage_Limit", "Max_Torque")}
 
@@ -104,6 +107,11 @@ class DynamixelBus(SdkBus):
     # -- registers and startup ----------------------------------------------------------------------------
     def write_register(self, servo_id: int, name: str, value: int) -> None:
         self._call(self._write, servo_id, name, value)
+
+    def protect(self, limits: Mapping[int, Protection]) -> list[str]:
+        """2.0: Min/Max Position Limit, Velocity Limit, Profile Velocity and Profile Acceleration; 1.0: CW/CCW
+        Angle Limit and Moving Speed (AX/MX have no acceleration register). Goals then clamp to those limits."""
+        return self._call(self._protect, {int(i): p for i, p in limits.items()})
 
     def configure(self, ids: Iterable[int], *, limits: Mapping[int, tuple[int, int]] | None = None,
                   profile: tuple[int, int] | None = None) -> list[str]:
@@ -332,6 +340,36 @@ class DynamixelBus(SdkBus):
                     self._set_if(servo_id, "Profile_Acceleration", acceleration, changes)
                 else:
                     self._set_if(servo_id, "Moving_Speed", velocity, changes)
+        return changes
+
+    def _protect(self, limits: dict[int, Protection]) -> list[str]:
+        changes: list[str] = []
+        low_name, high_name = (("Min_Position_Limit", "Max_Position_Limit") if self.wide
+                               else ("CW_Angle_Limit", "CCW_Angle_Limit"))
+        for servo_id, wanted in limits.items():
+            spec = self._model(servo_id)
+            present = self._read(servo_id, "Present_Position")
+            taken = wanted.taking_in(present)
+            if taken != wanted:
+                changes.append(f"servo {servo_id}: at {present}, outside its limits {wanted.low}..{wanted.high}: "
+                               f"the servo's limits take it in ({taken.low}..{taken.high}) for this start")
+            unit = float(self.table.extra["velocity_unit_rpm"])
+            speed = max(1, math.ceil(wanted.speed / spec.resolution * 60.0 / unit))
+            registers = {low_name: taken.low, high_name: taken.high}
+            if self.wide:
+                cap = spec.initial.get("Velocity_Limit", self.table["Velocity_Limit"].initial)
+                accel = wanted.accel / spec.resolution * 3600.0 / PROFILE_ACCEL_UNIT
+                registers |= {"Velocity_Limit": min(speed, cap), "Profile_Velocity": min(speed, cap),
+                              "Profile_Acceleration": max(1, math.ceil(accel))}
+            else:
+                registers["Moving_Speed"] = min(speed, 1023)
+            for name, value in registers.items():
+                self._set_if(servo_id, name, value, changes)
+            wrong = {name: stored for name, value in registers.items()
+                     if (stored := self._read(servo_id, name)) != value}
+            if wrong:
+                raise CommandRejected(servo_id, 0, f"protection registers read back {wrong} after writing {registers}")
+            self.limits[servo_id] = (taken.low, taken.high)
         return changes
 
     def _cap_protection_limits(self, servo_id: int, changes: list[str]) -> None:

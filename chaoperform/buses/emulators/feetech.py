@@ -51,7 +51,12 @@ class FeetechServo(EmulatedServo):
         self.move_to(position)
 
     def write(self, address: int, data: bytes) -> None:
+        """A goal beyond Min/Max_Position_Limit is clamped to the limit, as the servo does (both 0: no limits)."""
         super().write(address, data)
+        goal = self.table[self.ROLES["goal"]]
+        low, high = self.get("Min_Position_Limit"), self.get("Max_Position_Limit")
+        if address <= goal.address < address + len(data) and high > low:
+            self.set(goal.name, min(max(self.get(goal.name), low), high))
         end = self.table.eeprom_end
         if address < end and self.get(self.table.extra["lock_register"]) == 0:
             self.flash[address: min(end, address + len(data))] = self.memory[address: min(end, address + len(data))]

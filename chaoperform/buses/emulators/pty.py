@@ -17,7 +17,8 @@ How a protocol plugs in:
     `publish()` (write error registers) and `baud()` (the rate it listens at; the core compares it with the
     speed the host set on the pty, and a servo at another rate neither hears nor answers) where it differs.
 The core applies the fault knobs to every reply (`drop`, `corrupt` = last byte flipped, `late`, `short` = last
-param byte removed before framing, `vanish`), runs the motion model (present position slews toward the goal
+param byte removed before framing, `vanish`) and to the whole bus (`stall`: the serving thread neither reads
+nor answers for a while, `close`), runs the motion model (present position slews toward the goal
 at `speed()`, load from motion and an external load, temperature rising with load², overheat/overload error
 flags, torque shutdown) and records every instruction with its decoded register writes and a
 `time.monotonic()` timestamp in `bus.events` (and, optionally, a JSON-lines file flushed per line).
@@ -58,6 +59,8 @@ FAULT_KINDS = {
     "overload": "the servo is overloaded: load VALUE (default 1.5) -> overload error, torque shutdown",
     "overheat": "the servo overheats: temperature jumps past its limit -> overheat error, torque shutdown",
     "close": "the emulator closes the port under the host (after VALUE s, default now)",
+    "stall": "the bus freezes for VALUE ms (default 150): nothing is heard or answered, then what the host "
+             "sent meanwhile is served in a burst (a USB adapter or hub that hangs)",
 }
 _SERVO_FAULTS = {"drop", "corrupt", "late", "short"}
 _SPEEDS = {getattr(termios, name): int(name[1:]) for name in dir(termios)
@@ -312,6 +315,7 @@ class EmulatedBus:
         self.host_baud: int | None = None
         self.closed = False
         self._close_requested = False
+        self._stall_until = 0.0
 
     # -- lifecycle ------------------------------------------------------------------------------------
     def start(self) -> "EmulatedBus":
@@ -424,6 +428,9 @@ class EmulatedBus:
         elif fault.kind == "close":
             self._close_requested = True
             os.write(self._wake_w, b"x")
+        elif fault.kind == "stall":
+            self._stall_until = time.monotonic() + (150.0 if fault.value is None else fault.value) / 1000.0
+            os.write(self._wake_w, b"x")
 
     # -- record ---------------------------------------------------------------------------------------
     def _record(self, event: dict[str, Any]) -> None:
@@ -455,6 +462,10 @@ class EmulatedBus:
         buffer = bytearray()
         while not self._stop.is_set():
             now = time.monotonic()
+            if now < self._stall_until:   # frozen: the host's bytes wait in the pty
+                if select.select([self._wake_r], [], [], self._stall_until - now)[0]:
+                    os.read(self._wake_r, 64)
+                continue
             deadlines = [d for d in (self._pending[0][0] if self._pending else None,
                                      self._timers[0][0] if self._timers else None) if d is not None]
             timeout = max(0.0, min(deadlines) - now) if deadlines else _IDLE_STEP_S

@@ -16,6 +16,7 @@ whose fault bits the SDK's sync read would hide with the reply's error byte.
 
 from __future__ import annotations
 
+import math
 import threading
 import time
 from collections.abc import Iterable, Iterator, Mapping
@@ -28,6 +29,7 @@ from chaoperform.buses.base import CommandRejected, HardwareError, ServoInfo, Se
 from chaoperform.buses.feetech import codec
 from chaoperform.buses.feetech.codec import Instruction, Packet
 from chaoperform.buses.feetech.models import lookup, model_name, status_bits, status_names
+from chaoperform.buses.protection import Protection
 from chaoperform.buses.sdk_bus import SdkBus
 from chaoperform.buses.serial_port import CheckedPort
 from chaoperform.errors import InputError
@@ -36,6 +38,7 @@ _SDK_LOCK = threading.Lock()  # guards scservo_def.SCS_END, a module global of t
 STATE_FIRST, STATE_LAST = "Present_Position", "Status"  # one sync read covers position..status
 SDK_BAUDS = (4800, 9600, 14400, 19200, 38400, 57600, 115200, 128000, 250000, 500000, 1000000)
 UNLOAD = ("overheat", "overcurrent", "overload")  # faults that must switch the torque off
+ACCEL_UNIT = 100.0  # ticks/s^2 per Acceleration unit
 DEFAULT_TIMEOUT_MS = 50.0  # LeRobot's patch of the SDK's 34 ms packet timeout, which slow adapters miss
 
 
@@ -102,7 +105,36 @@ class FeetechBus(SdkBus):
         and kept in `self.limits`; `profile` = (velocity, acceleration) as in set_profile()."""
         return self._call(self._configure, list(ids), dict(limits or {}), profile)
 
+    def protect(self, limits: Mapping[int, Protection]) -> list[str]:
+        """Min/Max_Position_Limit (EEPROM: torque off, unlock, write, lock, read back; goals beyond them are
+        clamped by the servo), Goal_Velocity (ticks/s, the running speed cap) and Acceleration where the table
+        has it, read back."""
+        return self._call(self._protect, {int(i): p for i, p in limits.items()})
+
     # -- owner-thread side (SdkBus hooks) -----------------------------------------------------------------
+
+    def _protect(self, limits: dict[int, Protection]) -> list[str]:
+        changes: list[str] = []
+        for servo_id, wanted in limits.items():
+            present = self._read(servo_id, "Present_Position")
+            taken = wanted.taking_in(present)
+            if taken != wanted:
+                changes.append(f"servo {servo_id}: at {present}, outside its limits {wanted.low}..{wanted.high}: "
+                               f"the servo's limits take it in ({taken.low}..{taken.high}) for this start")
+            for name, value in (("Min_Position_Limit", taken.low), ("Max_Position_Limit", taken.high)):
+                old = self._read(servo_id, name)
+                if old != value:
+                    self._eeprom(servo_id, name, value)
+                    changes.append(f"servo {servo_id}: {name} {old} -> {value}")
+            ram = {"Goal_Velocity": max(1, math.ceil(wanted.speed))}
+            if "Acceleration" in self.table:
+                ram["Acceleration"] = min(254, max(1, math.ceil(wanted.accel / ACCEL_UNIT)))
+            for name, value in ram.items():
+                self._write(servo_id, name, value)
+                if (stored := self._read(servo_id, name)) != value:
+                    raise CommandRejected(servo_id, 0, f"{name} reads back {stored} after writing {value}")
+            self.limits[servo_id] = (taken.low, taken.high)
+        return changes
 
     def _eeprom(self, servo_id: int, name: str, value: int, reply: bool = True) -> None:
         """reply=False: writes without waiting for replies (a servo at Response_Status_Level 0), then reads back."""
