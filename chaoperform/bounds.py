@@ -64,6 +64,8 @@ TEMPO = Bound(0.1, 12_000.0, unit="per minute")
 DURATION = Bound(0.0, 86_400.0, open_lo=True, unit="s")
 # Offline check/preview: setpoints planned (duration x rate), about an hour at 100 Hz.
 MAX_SETPOINTS = 360_000
+# Seconds per frame of a piece (.poses.json frame_time, BVH Frame Time): 10 kHz capture to an hour a posture.
+FRAME_TIME = Bound(0.0001, 3600.0, unit="s")
 # Rate of key postures picked from a capture (--keyframes HZ, pieces.NAME.keyframes).
 KEYFRAME_RATE = Bound(0.0, 1000.0, open_lo=True, unit="Hz")
 # The chaotic sampling (vary options, show [variation]).

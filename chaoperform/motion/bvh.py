@@ -12,6 +12,7 @@ from pathlib import Path
 import numpy as np
 from scipy.spatial.transform import Rotation
 
+from chaoperform.bounds import FRAME_TIME
 from chaoperform.errors import InputError
 from chaoperform.motion.motion import Motion
 from chaoperform.motion.quaternion import hemisphere_align
@@ -164,8 +165,8 @@ def _read_motion_block(path: Path, lines: list[str], start: int, width: int) -> 
         raise InputError(path, f"line {start + 2}", f"bad frame count or frame time: {frames_text!r}, {time_text!r}") from None
     if n_frames < 1:
         raise InputError(path, f"line {start + 2}", f"Frames must be at least 1, found {n_frames}")
-    if not (math.isfinite(frame_time) and frame_time > 0):
-        raise InputError(path, f"line {start + 3}", f"Frame Time must be a positive number, found {time_text!r}")
+    if FRAME_TIME.problem(frame_time) is not None:
+        raise InputError(path, f"line {start + 3}", f"Frame Time {FRAME_TIME.problem(frame_time)}")
     rows = [(n + 1, l) for n, l in enumerate(lines[start + 3:], start=start + 3) if l.strip()]
     if len(rows) != n_frames:
         raise InputError(path, f"line {start + 2}", f"Frames says {n_frames} but the file has {len(rows)} frame rows")

@@ -10,13 +10,13 @@ A joint left out of a posture keeps the identity rotation; `root` defaults to th
 from __future__ import annotations
 
 import json
-import math
 import re
 from pathlib import Path
 from typing import Any
 
 import numpy as np
 
+from chaoperform.bounds import FRAME_TIME, finite_number
 from chaoperform.errors import InputError
 from chaoperform.motion.motion import Motion
 from chaoperform.motion.quaternion import hemisphere_align
@@ -26,12 +26,19 @@ FORMAT = "chaoperform.poses/1"
 
 
 def _vector(path: Path, field: str, value: Any, size: int) -> list[float]:
-    ok = isinstance(value, list) and len(value) == size and all(
-        isinstance(v, (int, float)) and not isinstance(v, bool) and math.isfinite(v) for v in value
-    )
-    if not ok:
-        raise InputError(path, field, f"expected a list of {size} finite numbers, found {json.dumps(value)[:60]}")
+    if not (isinstance(value, list) and len(value) == size and all(finite_number(v) for v in value)):
+        raise InputError(path, field, f"expected a list of {size} finite numbers, found {str(value)[:60]}")
     return [float(v) for v in value]
+
+
+def _unit(path: Path, field: str, value: Any) -> np.ndarray:
+    """A quaternion scaled to unit length; its norm must lie in [1e-6, 1e6] (1e308 is a typo, not a rotation)."""
+    quat = np.array(_vector(path, field, value, 4))
+    scale = np.max(np.abs(quat))
+    norm = scale * np.linalg.norm(quat / scale) if scale > 0 else 0.0
+    if not 1e-6 <= norm <= 1e6:
+        raise InputError(path, field, f"quaternion of length {norm:.3g}: give [x, y, z, w] of length about 1")
+    return quat / norm
 
 
 def _skeleton(path: Path, joints: Any) -> Skeleton:
@@ -68,14 +75,20 @@ def read_poses(path: str | Path) -> Motion:
         doc = json.loads(path.read_text())
     except FileNotFoundError:
         raise InputError(path, None, "file not found") from None
+    except IsADirectoryError:
+        raise InputError(path, None, "is a folder, not a .poses.json file") from None
+    except OSError as err:
+        raise InputError(path, None, f"cannot read: {err.strerror}") from None
+    except RecursionError:
+        raise InputError(path, None, "not valid JSON (nested too deeply)") from None
     except (json.JSONDecodeError, UnicodeDecodeError) as err:
         raise InputError(path, None, f"not valid JSON ({err})") from None
     if not isinstance(doc, dict):
         raise InputError(path, None, "expected a JSON object with 'skeleton' and 'postures'")
     skeleton = _skeleton(path, doc.get("skeleton"))
     frame_time = doc.get("frame_time", 0.5)
-    if isinstance(frame_time, bool) or not isinstance(frame_time, (int, float)) or not (frame_time > 0 and math.isfinite(frame_time)):
-        raise InputError(path, "frame_time", "must be a positive number of seconds")
+    if FRAME_TIME.problem(frame_time) is not None:
+        raise InputError(path, "frame_time", FRAME_TIME.problem(frame_time))
     postures = doc.get("postures")
     if not isinstance(postures, list) or not postures:
         raise InputError(path, "postures", "expected a non-empty list of postures")
@@ -92,11 +105,7 @@ def read_poses(path: str | Path) -> Motion:
         for name, q in posture.get("rotations", {}).items():
             if name not in skeleton.names:
                 raise InputError(path, f"{field}.rotations.{name}", "unknown joint (not in the skeleton)")
-            quat = np.array(_vector(path, f"{field}.rotations.{name}", q, 4))
-            norm = np.linalg.norm(quat)
-            if norm < 1e-9:
-                raise InputError(path, f"{field}.rotations.{name}", "zero-length quaternion")
-            rotations[p, skeleton.index(name)] = quat / norm
+            rotations[p, skeleton.index(name)] = _unit(path, f"{field}.rotations.{name}", q)
     return Motion(skeleton, roots, hemisphere_align(rotations), float(frame_time), str(path))
 
 
