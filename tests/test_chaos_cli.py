@@ -9,7 +9,11 @@ import sys
 import numpy as np
 import pytest
 
+from chaoperform.chaos.coverage import covering_skip
+from chaoperform.chaos.metrics import first_divergence
+from chaoperform.chaos.partition import displaced
 from chaoperform.chaos.record import load_record, source_indices
+from chaoperform.chaos.systems import get_system
 from chaoperform.cli import main
 from chaoperform.motion.io import load_motion
 from chaoperform.motion.quaternion import angle_between
@@ -40,8 +44,10 @@ def test_default_variation_of_key_postures(tmp_path, cmu_motion):
     n = len(frames)
     assert record["source"]["keyframes"] == "auto" and 20 < n < 60
     assert p["faithful_for"] == n / 4 and 0.85 < p["lyapunov"] < 0.95 and p["length"] == 100
-    assert p["x0_variation"][0] == p["x0"][0] + p["perturbation"]
+    assert p["skip"] == covering_skip(n, get_system("lorenz"))
+    assert p["x0_variation"] == displaced(np.array(p["x0"]), p["perturbation"]).tolist()
     indices = source_indices(record)
+    assert p["faithful_achieved"] == first_divergence(indices) == record["resemblance"]["first_divergence"]
     assert len(indices) == 100 and indices != list(range(n)) + indices[n:]
     played = load_motion(bvh)
     steps = round(float(np.median(np.diff(frames))))
@@ -55,9 +61,9 @@ def test_default_variation_of_key_postures(tmp_path, cmu_motion):
 def test_default_amount_on_a_long_piece_stops_at_double_precision(tmp_path, capsys):
     out = tmp_path / "v.json"
     assert main(["vary", SALSA, "--keyframes", "all", "--out", str(out)]) == 0  # N/4 = 525 > ~340 trackable
-    record = load_record(out)
-    assert record["parameters"]["faithful_for"] == 2101 / 4 and record["parameters"]["perturbation"] == 1e-13
-    assert "follows the original for 327 keyframes" in capsys.readouterr().out
+    p = load_record(out)["parameters"]
+    assert p["faithful_for"] == 2101 / 4 and 250 < p["faithful_achieved"] < 420 and p["skip"] == 8
+    assert f"first divergence from the original {p['faithful_achieved']} (asked 525.25)" in capsys.readouterr().out
 
 
 def test_keyframed_piece_uses_every_posture_by_default(tmp_path):
@@ -73,9 +79,9 @@ def test_keyframed_piece_uses_every_posture_by_default(tmp_path):
 def test_faithful_for_and_vector_perturbation(tmp_path):
     out = tmp_path / "v.json"
     assert main(["vary", SALSA, "--keyframes", "all", "--faithful-for", "120", "--out", str(out)]) == 0
-    indices = np.array(source_indices(load_record(out)))
-    first = int(np.flatnonzero(indices != np.arange(len(indices)))[0])
-    assert 120 / 1.3 <= first <= 120 * 1.3
+    record = load_record(out)
+    first = first_divergence(source_indices(record))
+    assert 120 / 1.2 <= first <= 120 * 1.2 and record["parameters"]["faithful_achieved"] == first
     assert main(["vary", SALSA, "--keyframes", "4", "--perturb", "0.5,-0.5,0.25", "--system", "rossler",
                  "--param", "c=5.7", "--skip", "20", "--out", str(out)]) == 0
     p = load_record(out)["parameters"]
@@ -118,6 +124,8 @@ def test_plot_attractor_from_record_and_source(tmp_path):
     (["vary", SALSA, "--param", "r"], "--param"),
     (["vary", SALSA, "--param", "rho=28"], "rho"),
     (["vary", SALSA, "--keyframes", "all", "--faithful-for", "5000"], "--faithful-for"),
+    (["vary", SALSA, "--faithful-for", "36"], "whole piece"),
+    (["vary", SALSA, "--keyframes", "all", "--faithful-for", "900"], "nearest is"),
     (["vary", SALSA, "--step", "0"], "--step"),
     (["analyze", SALSA], "60_02_scaled.bvh"),
     (["analyze", "missing.json"], "missing.json"),

@@ -58,12 +58,15 @@ class Sampling:
         """``steps`` RK4 steps from ``state``."""
         return self._kernels(len(state))[0](state, self.params, self.h, steps)
 
-    def points(self, state: State, n: int) -> tuple[np.ndarray, State]:
-        """The next ``n`` sampled points after ``state``: (n, d) or (n, E, d); and the state at the last one."""
+    def points(self, state: State, n: int, finite: bool = True) -> tuple[np.ndarray, State]:
+        """The next ``n`` sampled points after ``state``: (n, d) or (n, E, d); and the state at the last one.
+
+        A trajectory that diverged to infinity is an InputError, unless ``finite`` is False (then its
+        points are inf or NaN)."""
         rows, state = self._kernels(len(state))[1](state, self.params, self.h, n, self.stride)
         out = np.array(rows, dtype=float).reshape(n, len(state), -1).transpose(0, 2, 1)
         out = out[:, 0, :] if np.ndim(state[0]) == 0 else out
-        if not np.isfinite(out).all():
+        if finite and not np.isfinite(out).all():
             raise InputError("--system", None, f"the {self.system.name} trajectory diverged to infinity; "
                              "use a smaller --step or other parameters")
         return out, state

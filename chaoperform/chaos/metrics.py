@@ -5,6 +5,7 @@ Entries of a sequence are keyframe indices; ``None`` (an inserted corpus posture
 - same position: fraction of positions t < min(len, N) showing keyframe t (Dabby's tracking).
 - preserved runs: the sequence cut wherever a transition is not one of the piece's; mean and longest length.
 - coverage: distinct keyframes shown / N.
+- first divergence: the first position t whose entry is not keyframe t (the length if there is none).
 """
 
 from __future__ import annotations
@@ -47,6 +48,20 @@ def resemblance(sequence: Sequence[int | None], n: int) -> dict[str, float]:
         "longest run": float(runs.max()),
         "coverage": len(set(codes[codes >= 0].tolist())) / n,
     }
+
+
+def first_divergence(sequence: Sequence[int | None]) -> int:
+    """The first position t whose entry is not keyframe t (``len(sequence)`` when it plays 0, 1, 2, ... throughout)."""
+    codes = _codes(sequence)
+    differ = np.flatnonzero(codes != np.arange(len(codes)))
+    return int(differ[0]) if len(differ) else len(codes)
+
+
+def kept_of_original(sequence: Sequence[int | None], n: int) -> dict[str, float]:
+    """How much of the original a variation keeps, as `vary` prints and records it next to every variation."""
+    m = resemblance(sequence, n)
+    return {"first_divergence": first_divergence(sequence), "same_position": m["same position"],
+            "2-gram": m["2-gram"], "longest_run": int(m["longest run"])}
 
 
 def compare(sequences: Mapping[str, Sequence[int | None]], n: int) -> MetricTable:

@@ -23,23 +23,41 @@ from chaoperform.errors import InputError
 FORMAT = "chaoperform.variation/1"
 PARAMETERS = ("system", "system_params", "x0", "perturbation", "x0_variation", "skip", "step", "transient",
               "length", "seed", "faithful_for", "lyapunov")
+OPTIONAL_PARAMETERS = ("faithful_achieved",)  # absent from records of earlier versions
 METHODS = ("path", "jointwise", "slerp", "hold")
 STATUSES = ("pending", "approved", "discarded", "replaced")
 
 
-def build_record(source: Mapping[str, Any], parameters: Mapping[str, Any], indices: Sequence[int]) -> dict:
-    """A record from its ``source`` block, ``parameters`` block and the emitted keyframe indices."""
-    return {
+def build_record(source: Mapping[str, Any], parameters: Mapping[str, Any], indices: Sequence[int],
+                 resemblance: Mapping[str, float] | None = None) -> dict:
+    """A record from its ``source`` block, ``parameters`` block, the emitted keyframe indices and, optionally,
+    how much of the original they keep (chaoperform.chaos.metrics.kept_of_original)."""
+    record = {
         "format": FORMAT,
         "source": dict(source),
-        "parameters": {key: parameters[key] for key in PARAMETERS},
-        "postures": [{"source_index": int(i), "cell": int(i)} for i in indices],
+        "parameters": {key: parameters[key] for key in (*PARAMETERS, *OPTIONAL_PARAMETERS) if key in parameters},
+        "postures": [{"source_index": i, "cell": i} for i in np.asarray(indices, dtype=np.int64).tolist()],
     }
+    if resemblance is not None:
+        record["resemblance"] = dict(resemblance)
+    return record
+
+
+def _layout(value: Any, pad: str = "") -> str:
+    """JSON for people and fast to write: objects one member a line, lists of numbers on one line, lists of
+    objects one item a line, everything below that compact."""
+    inner = pad + " "
+    if isinstance(value, dict) and value:
+        members = (f"{inner}{json.dumps(str(k))}: {_layout(v, inner)}" for k, v in value.items())
+        return "{\n" + ",\n".join(members) + f"\n{pad}}}"
+    if isinstance(value, list) and value and isinstance(value[0], (dict, list)):
+        return "[\n" + ",\n".join(inner + json.dumps(v) for v in value) + f"\n{pad}]"
+    return json.dumps(value)
 
 
 def save_record(record: Mapping[str, Any], path: str | Path) -> None:
-    """Write ``record`` as indented JSON (floats round-trip exactly)."""
-    Path(path).write_text(json.dumps(record, indent=1) + "\n", encoding="utf-8")
+    """Write ``record`` as JSON laid out by ``_layout`` (floats round-trip exactly)."""
+    Path(path).write_text(_layout(dict(record)) + "\n", encoding="utf-8")
 
 
 def load_record(path: str | Path) -> dict:
@@ -85,6 +103,8 @@ def validate_record(record: Any, source: str) -> None:
     _require(isinstance(params, dict), source, "parameters", "missing or not an object")
     for key in PARAMETERS:
         _require(key in params, source, f"parameters.{key}", "missing")
+    _require(_index(params.get("faithful_achieved", 0)), source, "parameters.faithful_achieved",
+             "must be a number of keyframes (an integer >= 0)")
     postures = record.get("postures")
     _require(isinstance(postures, list) and postures, source, "postures", "must be a non-empty list")
     for i, entry in enumerate(postures):

@@ -20,7 +20,7 @@ import numpy as np
 
 from chaoperform.chaos.integrate import Sampling
 from chaoperform.chaos.partition import AttractorPartition
-from chaoperform.commands.vary import configure_variation, keyframes_of, make_partition, make_stream, shown
+from chaoperform.commands.vary import configure_variation, derive_skip, keyframes_of, make_partition, make_stream, shown
 from chaoperform.errors import InputError
 
 
@@ -47,6 +47,7 @@ def _from_source(args: argparse.Namespace) -> tuple[AttractorPartition, list[int
     from chaoperform.motion.io import load_motion
 
     _, frames = keyframes_of(args.keyframes, args.input, load_motion(args.input))
+    derive_skip(args, len(frames))
     partition = make_partition(args, len(frames))
     stream, p = make_stream(args, partition)
     length = len(frames) if args.length is None else args.length

@@ -7,8 +7,15 @@ while and then wander off, keeping coherent phrases of it; --perturb 0 plays the
 
 Say how long the variation should follow the original with --faithful-for K (keyframes), or give the
 displacement itself with --perturb EPS (first coordinate of x0) or --perturb a,b,c (all coordinates).
-Without either, the variation follows the original for about a quarter of its keyframes (or as long
-as double precision allows: about 340 keyframes on Lorenz).
+--faithful-for searches displacements along several directions and sizes and records the K it
+achieved; it refuses a K that no displacement comes within 20 % of. Without either, the variation
+follows the original for about a quarter of its keyframes (or as long as double precision allows).
+
+The keyframes are sampled every skip+1 RK4 steps; by default skip is derived from the number of
+keyframes N so that they span nine Lyapunov times of the system (a 36-keyframe piece on Lorenz:
+skip 27; from 112 keyframes on: 8), so short pieces vary as visibly as long ones. --skip overrides it.
+Every run prints the variation's first divergence from the original and its share of postures in
+their original position.
 
 Examples:
   chaoperform vary data/cmu_salsa/60_02_scaled.bvh --out salsa.json --bvh salsa_variation.bvh
@@ -25,9 +32,10 @@ from contextlib import contextmanager
 import numpy as np
 
 from chaoperform import bounds
+from chaoperform.chaos.coverage import covering_skip
 from chaoperform.chaos.integrate import Sampling
 from chaoperform.chaos.lyapunov import faithful_for, largest_lyapunov
-from chaoperform.chaos.metrics import resemblance
+from chaoperform.chaos.metrics import kept_of_original
 from chaoperform.chaos.partition import AttractorPartition, displaced
 from chaoperform.chaos.record import build_record, save_record, source_indices
 from chaoperform.chaos.stream import VariationStream
@@ -56,7 +64,9 @@ def configure_variation(parser: argparse.ArgumentParser) -> None:
                              "(write --perturb=-1e-3,0,0 when a list starts with a minus)")
     amount.add_argument("--faithful-for", type=bounds.FAITHFUL_FOR.option, metavar="K",
                         help="choose the displacement so the variation follows the original for about K keyframes")
-    parser.add_argument("--skip", type=bounds.SKIP.option, default=8, metavar="M", help="RK4 steps skipped between keyframes (8)")
+    parser.add_argument("--skip", type=bounds.SKIP.option, metavar="M",
+                        help="RK4 steps skipped between keyframes (default: derived from the number of keyframes, "
+                             "so that they span 9 Lyapunov times; at least 8)")
     parser.add_argument("--step", type=bounds.STEP.option, default=0.01, metavar="H", help="RK4 step (0.01)")
     parser.add_argument("--transient", type=bounds.TRANSIENT.option, default=1000, metavar="T", help="RK4 steps dropped first (1000)")
 
@@ -110,8 +120,15 @@ def check_steps(args: argparse.Namespace, keyframes: int, length: int) -> None:
                          f"{bounds.MAX_RK4_STEPS:.3g} (lower --length, --skip or --transient)")
 
 
+def derive_skip(args: argparse.Namespace, n: int) -> None:
+    """Fill in ``args.skip`` when not given: the covering rule for ``n`` keyframes (chaoperform.chaos.coverage)."""
+    args.skip_derived = args.skip is None
+    if args.skip_derived:
+        args.skip = covering_skip(n, get_system(args.system), _params(args.param), args.step, args.transient)
+
+
 def make_partition(args: argparse.Namespace, n: int) -> AttractorPartition:
-    """The partition of ``n`` keyframes on the attractor the options name."""
+    """The partition of ``n`` keyframes on the attractor the options name (``derive_skip`` first)."""
     sampling = Sampling(get_system(args.system), _params(args.param), args.step, args.transient, args.skip)
     return AttractorPartition(n, sampling)
 
@@ -123,7 +140,7 @@ def make_stream(args: argparse.Namespace, partition: AttractorPartition) -> tupl
     else:
         explicit = args.faithful_for is not None
         k = args.faithful_for if explicit else max(1.0, partition.n / 4)
-        perturbation = faithful_for(partition, k, at_most=not explicit)
+        perturbation = faithful_for(partition, k, tolerance=0.2 if explicit else None).perturbation
     start = displaced(partition.x0, perturbation)
     parameters = {
         **partition.sampling.to_json(),
@@ -179,6 +196,7 @@ def run(args: argparse.Namespace) -> int:
     motion = load_motion(args.source)
     spec, frames = keyframes_of(args.keyframes, args.source, motion)
     length = len(frames) if args.length is None else args.length
+    derive_skip(args, len(frames))
     check_steps(args, len(frames), length)
     partition = make_partition(args, len(frames))
     stream, parameters = make_stream(args, partition)
@@ -186,19 +204,19 @@ def run(args: argparse.Namespace) -> int:
         indices = stream.take(length, progress)
     source = {"file": args.source, "keyframes": spec, "keyframe_frames": frames.tolist(),
               "frame_time": motion.frame_time}
-    record = build_record(source, {**parameters, "length": length, "seed": args.seed}, indices)
+    kept = kept_of_original(indices, len(frames))
+    parameters.update(length=length, seed=args.seed, faithful_achieved=kept["first_divergence"])
+    record = build_record(source, parameters, indices, kept)
     record = corpus_options.smooth_from_args(record, motion, args)
     with outputs:
         outputs.write("--out", lambda path: save_record(record, path))
         if args.bvh:
             played = corpus_render(motion, record) if "smoothing" in record else render(motion, record)
             outputs.write("--bvh", lambda path: write_bvh(played, path))
-    m = resemblance(indices.tolist(), len(frames))
-    head = min(length, len(frames))
-    departs = np.flatnonzero(indices[:head] != np.arange(head))
-    follows = int(departs[0]) if len(departs) else head
+    asked = f" (asked {parameters['faithful_for']:g})" if parameters["faithful_for"] is not None else ""
     print(f"{args.out}: {length} postures from {len(frames)} keyframes, {args.system} "
-          f"(λ = {parameters['lyapunov']:.3f}), perturbation {shown(parameters['perturbation'])}; follows the original "
-          f"for {follows} keyframes; 2-gram {m['2-gram']:.3f}, same position {m['same position']:.3f}, "
-          f"longest run {m['longest run']:.0f}" + (f"; BVH {args.bvh}" if args.bvh else ""))
+          f"(λ = {parameters['lyapunov']:.3f}), skip {args.skip}{' (derived)' if args.skip_derived else ''}, "
+          f"perturbation {shown(parameters['perturbation'])}; first divergence from the original "
+          f"{kept['first_divergence']}{asked}, same position {kept['same_position']:.3f}, 2-gram {kept['2-gram']:.3f}, "
+          f"longest run {kept['longest_run']}" + (f"; BVH {args.bvh}" if args.bvh else ""))
     return 0
