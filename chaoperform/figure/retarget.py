@@ -110,7 +110,9 @@ def load_family(path: Path) -> SkeletonFamily:
     if pelvis is not None and (not isinstance(pelvis, str) or not pelvis):
         raise InputError(path, "pelvis", "expected the name of the pelvis joint")
     up = _vector(path, "up", data["up"]) if "up" in data else None
-    up = None if up is None else up / np.linalg.norm(up)
+    if up is not None:
+        up = up / np.abs(up).max()  # scaled first: the norm of a huge vector overflows
+        up = up / np.linalg.norm(up)
     return SkeletonFamily(str(data.get("name", path.stem)), path, tuple(identify), default, frames, pelvis, up)
 
 
