@@ -98,7 +98,8 @@ def session_for(show: Show, figure, args: argparse.Namespace, settings: Settings
     if preview is not None and preview.suffix.lower() not in (".mp4", ".gif", ".png"):
         raise InputError("--preview", None, f"{preview}: use an .mp4, .gif or .png file")
     writable_outputs(args.log or show.log, preview, args)
-    return Session(title, figure, backend, args.port or show.bus.port, args.baud or show.bus.baud,
+    port = args.port if backend == "record" else args.port or show.bus.port   # record: a dry run unless --port
+    return Session(title, figure, backend, port, args.baud or show.bus.baud,
                    args.log or show.log, preview, settings)
 
 
