@@ -91,7 +91,9 @@ def run(args: argparse.Namespace) -> int:
     from chaoperform.corpus.render import render
     from chaoperform.motion.bvh import write_bvh
     from chaoperform.motion.io import load_motion
+    from chaoperform.outputs import Outputs
 
+    outputs = Outputs(("--out", None if args.action == "list" else args.out or args.record), ("--bvh", args.bvh))
     record = load_record(args.record)
     if "smoothing" not in record:
         raise InputError(args.record, None, "not a smoothed record: run `chaoperform smooth` first")
@@ -109,8 +111,10 @@ def run(args: argparse.Namespace) -> int:
         print(phrases.undo(record))
     else:
         print(phrases.logged(record, args.action, args.items, _change(args, record, source_of)))
-    if args.action != "list":
-        save_record(record, args.out or args.record)
-    if args.bvh:
-        write_bvh(render(source_of(), record), args.bvh)
+    with outputs:
+        if "--out" in outputs:
+            outputs.write("--out", lambda path: save_record(record, path))
+        if args.bvh:
+            played = render(source_of(), record)
+            outputs.write("--bvh", lambda path: write_bvh(played, path))
     return 0

@@ -18,10 +18,13 @@ import argparse
 
 import numpy as np
 
+from chaoperform import bounds
 from chaoperform.chaos.integrate import Sampling
 from chaoperform.chaos.partition import AttractorPartition
-from chaoperform.commands.vary import configure_variation, derive_skip, keyframes_of, make_partition, make_stream, shown
+from chaoperform.commands.vary import (check_steps, configure_variation, derive_skip, keyframes_of, make_partition,
+                                       make_stream, shown)
 from chaoperform.errors import InputError
+from chaoperform.outputs import Outputs
 
 
 PLANES = {"xy": (0, 1), "xz": (0, 2), "yz": (1, 2)}
@@ -31,7 +34,8 @@ def configure(parser: argparse.ArgumentParser) -> None:
     parser.add_argument("input", metavar="SOURCE_OR_RECORD", help="variation record (.json) or piece (.bvh, .poses.json)")
     parser.add_argument("--out", required=True, metavar="FILE.png", help="image to write")
     parser.add_argument("--plane", choices=sorted(PLANES), default="xz", help="projection plane (xz)")
-    parser.add_argument("--length", type=int, metavar="N", help="postures of a fresh variation (default: keyframes)")
+    parser.add_argument("--length", type=bounds.LENGTH.option, metavar="N",
+                        help="postures of a fresh variation (default: keyframes)")
     configure_variation(parser)
 
 
@@ -48,11 +52,10 @@ def _from_source(args: argparse.Namespace) -> tuple[AttractorPartition, list[int
 
     _, frames = keyframes_of(args.keyframes, args.input, load_motion(args.input))
     derive_skip(args, len(frames))
+    length = len(frames) if args.length is None else args.length
+    check_steps(args, len(frames), length)
     partition = make_partition(args, len(frames))
     stream, p = make_stream(args, partition)
-    length = len(frames) if args.length is None else args.length
-    if length <= 0:
-        raise InputError("--length", None, f"must be at least 1 posture, got {length}")
     return partition, stream.take(length).tolist(), _title(p)
 
 
@@ -116,8 +119,6 @@ def plot(partition: AttractorPartition, itinerary: list[int], plane: str, title:
     ax.legend(loc="upper right", fontsize=8)
     try:
         fig.savefig(out)
-    except OSError as err:
-        raise InputError(out, None, f"cannot write the image: {err}") from None
     finally:
         plt.close(fig)
 
@@ -125,7 +126,9 @@ def plot(partition: AttractorPartition, itinerary: list[int], plane: str, title:
 def run(args: argparse.Namespace) -> int:
     name = args.input.lower()
     is_record = name.endswith(".json") and not name.endswith(".poses.json")
+    outputs = Outputs(("--out", args.out))
     partition, itinerary, title = _from_record(args.input) if is_record else _from_source(args)
-    plot(partition, itinerary, args.plane, title, args.out)
+    with outputs:
+        outputs.write("--out", lambda path: plot(partition, itinerary, args.plane, title, str(path)))
     print(f"{args.out}: {partition.n} generators, {len(itinerary)} postures of itinerary ({args.plane} plane)")
     return 0

@@ -26,7 +26,8 @@ import argparse
 
 import numpy as np
 
-from chaoperform.commands.check import configure_piece
+from chaoperform import bounds
+from chaoperform.commands.check import check_setpoints, configure_piece
 from chaoperform.errors import InputError
 from chaoperform.figure.control import perform
 from chaoperform.figure import limbs
@@ -35,6 +36,7 @@ from chaoperform.figure.preview import FORMATS, has_display, render_angles, view
 from chaoperform.figure.retarget import Retargeter
 from chaoperform.figure.root_motion import at_rows, root_keys
 from chaoperform.figure.sequence import Keyframes, load_keyframes
+from chaoperform.outputs import Outputs
 
 
 def configure(parser: argparse.ArgumentParser) -> None:
@@ -46,9 +48,9 @@ def configure(parser: argparse.ArgumentParser) -> None:
                         help="original | variation (records only), or source skeleton | figure")
     parser.add_argument("--free-base", action="store_true", help="the figure on its free base, following the root")
     parser.add_argument("--viewer", action="store_true", help="play in the interactive MuJoCo viewer (needs a display)")
-    parser.add_argument("--width", type=int, default=320, metavar="PX", help="frame width (320)")
-    parser.add_argument("--height", type=int, default=240, metavar="PX", help="frame height (240)")
-    parser.add_argument("--fps", type=float, default=30.0, help="video frame rate (30)")
+    parser.add_argument("--width", type=bounds.PIXELS.option, default=320, metavar="PX", help="frame width (320)")
+    parser.add_argument("--height", type=bounds.PIXELS.option, default=240, metavar="PX", help="frame height (240)")
+    parser.add_argument("--fps", type=bounds.FPS.option, default=30.0, help="video frame rate (30)")
 
 
 def performed(figure, angles: np.ndarray, tint: np.ndarray, tempo: float, rate: float,
@@ -100,18 +102,15 @@ def run(args: argparse.Namespace) -> int:
         raise InputError("--out", None, f"give an output file ({', '.join(FORMATS)}) or --viewer")
     if args.out and not args.out.lower().endswith(FORMATS):
         raise InputError(args.out, None, f"unknown format; use one of {', '.join(FORMATS)}")
-    for name in ("width", "height", "fps"):
-        if not getattr(args, name) > 0:
-            raise InputError(f"--{name}", None, "must be positive")
     if args.viewer and not has_display():
         raise InputError("--viewer", None, "no display (DISPLAY is not set); render to a file with --out instead")
+    outputs = Outputs(("--out", None if args.viewer else args.out))
     figure = load_figure(args.figure)
     keys = load_keyframes(args.piece, figure, args.keyframes)
     if args.side_by_side == "original" and keys.original is None:
         raise InputError(args.piece, None, "--side-by-side needs a variation record (original | variation)")
     tempo = keys.tempo if args.tempo is None else args.tempo
-    if not tempo > 0:
-        raise InputError("--tempo", None, "must be a positive number of keyframes per minute")
+    check_setpoints(keys.beats, tempo, args.rate)
     if args.free_base and figure.mjcf_free_path is None:
         raise InputError(figure.path, "mjcf_free", "this figure has no free-base model for --free-base")
     angles, tint, place = performed(figure, keys.angles, keys.inserted, tempo, args.rate, keys.beats)
@@ -132,7 +131,10 @@ def run(args: argparse.Namespace) -> int:
             extra.update(free_base=True, roots=at_rows(root_keys(rt, keys.postures, height), place, args.rate))
         if args.side_by_side == "source":
             extra.update(bones=_bones(keys, rt, place, torso, height), labels=("source", figure.name))
-    out = render_angles(figure, angles, args.out, tint, rate_hz=args.rate, fps=args.fps, width=args.width,
-                        height=args.height, captions=_captions(place, tint, args.rate, len(keys)), **extra)
-    print(f"wrote {out} ({len(angles) / args.rate:.1f} s, {int(keys.inserted.sum())} inserted postures tinted)")
+    captions = _captions(place, tint, args.rate, len(keys))
+    with outputs:
+        outputs.write("--out", lambda path: render_angles(figure, angles, path, tint, rate_hz=args.rate, fps=args.fps,
+                                                          width=args.width, height=args.height, captions=captions,
+                                                          **extra))
+    print(f"wrote {args.out} ({len(angles) / args.rate:.1f} s, {int(keys.inserted.sum())} inserted postures tinted)")
     return 0

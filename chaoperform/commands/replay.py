@@ -15,6 +15,7 @@ import argparse
 from pathlib import Path
 
 from chaoperform.commands.perform import add_overrides
+from chaoperform import bounds
 from chaoperform.errors import InputError
 from chaoperform.live.cues.base import CueBoard, CueInput
 from chaoperform.live.cues.keyboard import KeyboardInput
@@ -23,13 +24,14 @@ from chaoperform.live.log import read_log
 from chaoperform.live.replay import ReplayDriver
 from chaoperform.live.runtime import Settings
 from chaoperform.live.session import Session, run_session
+from chaoperform.outputs import check_target
 from chaoperform.show import TempoSpec
 
 
 def configure(parser: argparse.ArgumentParser) -> None:
     parser.add_argument("log_file", metavar="LOG", help="show log (JSON lines) written by perform")
     add_overrides(parser)
-    parser.add_argument("--osc-port", type=int, metavar="PORT", help="UDP port for OSC cues (default: none)")
+    parser.add_argument("--osc-port", type=bounds.PORT.option, metavar="PORT", help="UDP port for OSC cues (default: none)")
 
 
 def run(args: argparse.Namespace) -> int:
@@ -51,6 +53,9 @@ def run(args: argparse.Namespace) -> int:
     if log_path.resolve() == Path(args.log_file).resolve():
         raise InputError("--log", None, "would overwrite the log being replayed; choose another file")
     preview = None if args.no_preview else args.preview
+    check_target(log_path, "--log", create_folder=True)
+    if preview is not None:
+        check_target(preview, "--preview", create_folder=True)
     session = Session(f"replay of {header.get('title', args.log_file)}", figure, backend, args.port, args.baud,
                       log_path, preview, settings, {"replay_of": str(args.log_file)})
     board = CueBoard()

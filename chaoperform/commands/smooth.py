@@ -22,6 +22,7 @@ from __future__ import annotations
 import argparse
 
 from chaoperform.corpus import options
+from chaoperform.outputs import Outputs
 
 
 def configure(parser: argparse.ArgumentParser) -> None:
@@ -38,12 +39,15 @@ def run(args: argparse.Namespace) -> int:
     from chaoperform.motion.bvh import write_bvh
     from chaoperform.motion.io import load_motion
 
+    outputs = Outputs(("--out", args.out), ("--bvh", args.bvh))
     record = load_record(args.record)
     source = load_motion(options.resolve_source(record, args.record))
     smoothed = options.smooth_from_args(record, source, args)
-    save_record(smoothed, args.out)
-    if args.bvh:
-        write_bvh(render(source, smoothed), args.bvh)
+    with outputs:
+        outputs.write("--out", lambda path: save_record(smoothed, path))
+        if args.bvh:
+            played = render(source, smoothed)
+            outputs.write("--bvh", lambda path: write_bvh(played, path))
     m = smoothed["smoothing"]["metrics"]
     print(f"{args.out}: {len(smoothed['postures'])} postures ({m['insertions']} inserted, {m['flagged']} transitions "
           f"flagged); legal {m['legal_before']:.3f} -> {m['legal_after']:.3f}" + (f"; BVH {args.bvh}" if args.bvh else ""))
