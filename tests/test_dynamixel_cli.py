@@ -29,7 +29,7 @@ def test_scan_json_lists_id_and_model(capsys):
 def test_scan_finds_factory_new_servos_at_any_baud(capsys):
     with dynamixel_bus([(1, "XM430-W350")], baud=57600) as emu:        # X series ship at 57600
         scan = ["scan", "--bus", "dynamixel", "--port", emu.port, "--ids", "1-2", "--json", "--timeout", "50"]
-        assert main(scan) == 0
+        assert main(scan) == 1                                            # nothing found: exit 1 (issue 11)
         assert json.loads(capsys.readouterr().out) == []                  # nobody hears 1 Mbps
         assert main([*scan, "--baud", "all"]) == 0
     assert [(s["id"], s["baud"]) for s in json.loads(capsys.readouterr().out)] == [(1, 57600)]
