@@ -163,11 +163,14 @@ def shown(perturbation: float | list[float]) -> str:
 @contextmanager
 def progress_bar(total: int, label: str) -> Iterator[Callable[[int], None] | None]:
     """A rich progress bar on stderr for long work (``None`` when short or not a terminal)."""
+    if total < PROGRESS_FROM:
+        yield None
+        return
     from rich.console import Console
     from rich.progress import Progress
 
     console = Console(stderr=True)
-    if total < PROGRESS_FROM or not console.is_terminal:
+    if not console.is_terminal:
         yield None
         return
     with Progress(console=console, transient=True) as bar:

@@ -10,12 +10,11 @@ import math
 from pathlib import Path
 
 import numpy as np
-from scipy.spatial.transform import Rotation
 
 from chaoperform.bounds import FRAME_TIME
 from chaoperform.errors import InputError
 from chaoperform.motion.motion import Motion
-from chaoperform.motion.quaternion import hemisphere_align
+from chaoperform.motion.quaternion import hemisphere_align, multiply
 from chaoperform.motion.skeleton import POSITION_CHANNELS, ROTATION_CHANNELS, Skeleton
 
 KNOWN_CHANNELS = POSITION_CHANNELS + ROTATION_CHANNELS
@@ -170,6 +169,12 @@ def _read_motion_block(path: Path, lines: list[str], start: int, width: int) -> 
     rows = [(n + 1, l) for n, l in enumerate(lines[start + 3:], start=start + 3) if l.strip()]
     if len(rows) != n_frames:
         raise InputError(path, f"line {start + 2}", f"Frames says {n_frames} but the file has {len(rows)} frame rows")
+    try:  # numpy's C parser; any problem is found and named row by row below
+        values = np.loadtxt([line for _, line in rows], dtype=float, comments=None, ndmin=2)
+    except ValueError:
+        values = np.empty((0, 0))
+    if values.shape == (n_frames, width) and np.isfinite(values).all():
+        return values, frame_time
     values = np.empty((n_frames, width))
     for f, (lineno, line) in enumerate(rows):
         parts = line.split()
@@ -193,6 +198,19 @@ def _is_float(text: str) -> bool:
     return True
 
 
+def _intrinsic_euler(order: str, degrees: np.ndarray) -> np.ndarray:
+    """Quaternions (F, 4) of intrinsic Euler angles (F, k) about ``order``'s axes: q = q1 q2 ... qk
+    (what scipy's Rotation.from_euler computes for an upper-case order, without its import)."""
+    half = np.radians(degrees) / 2.0
+    out = None
+    for k, axis in enumerate(order):
+        q = np.zeros((len(degrees), 4))
+        q[:, "XYZ".index(axis)] = np.sin(half[:, k])
+        q[:, 3] = np.cos(half[:, k])
+        out = q if out is None else multiply(out, q)
+    return out
+
+
 def _motion_from_channels(skeleton: Skeleton, values: np.ndarray, frame_time: float, source: str) -> Motion:
     n_frames, n_joints = len(values), len(skeleton)
     rotations = np.zeros((n_frames, n_joints, 4))
@@ -205,7 +223,7 @@ def _motion_from_channels(skeleton: Skeleton, values: np.ndarray, frame_time: fl
         rot_cols = [k for k, c in enumerate(chans) if c in ROTATION_CHANNELS]
         if rot_cols:
             order = skeleton.rotation_order(j)
-            rotations[:, j] = Rotation.from_euler(order, block[:, rot_cols], degrees=True).as_quat()
+            rotations[:, j] = _intrinsic_euler(order, block[:, rot_cols])
         for k, c in enumerate(chans):
             if c in POSITION_CHANNELS:
                 translations[:, j, POSITION_CHANNELS.index(c)] = block[:, k]
@@ -228,6 +246,8 @@ def _channel_values(motion: Motion) -> np.ndarray:
     for j, chans in enumerate(skel.channels):
         euler = None
         if skel.rotation_order(j):
+            from scipy.spatial.transform import Rotation  # only writing needs it
+
             euler = Rotation.from_quat(motion.rotations[:, j]).as_euler(skel.rotation_order(j), degrees=True)
         r = 0
         for c in chans:
