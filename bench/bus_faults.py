@@ -34,6 +34,7 @@ from tests.conftest import CMU_LEAD
 
 RATE_HZ, SECONDS, SPEEDUP = 100.0, 10.0, 2.0
 FIGURES = {"dynamixel": "marionette", "feetech": "tabletop"}
+SETUP_TIMEOUT_MS = 200.0   # replies to the set-up exchanges (a loaded machine is slow); the show's reads are quick
 
 
 @dataclass(frozen=True)
@@ -67,7 +68,7 @@ def drive(figure, emu: EmulatedBus, seconds: float, faults: list[Fault] = (), *,
     """Arm the servos where they stand, then feed `seconds` of gated motion at rate_hz to a BusWorker, with
     `faults` armed once it runs (and a 150 ms stall `stall_at` s in); the audit covers the fed part."""
     gate = SafetyGate(figure, rate_hz=rate_hz)
-    with open_bus(None, figure, port=emu.port) as bus:
+    with open_bus(None, figure, port=emu.port, timeout_ms=SETUP_TIMEOUT_MS) as bus:
         bus.configure_protection(figure)
         present = bus.read_state([int(i) for i in figure.ids])
         start = gate.reset(figure.from_ticks(np.array([present[int(i)].position for i in figure.ids])), 0.0)
