@@ -107,6 +107,7 @@ def test_plot_attractor_from_record_and_source(tmp_path):
     out = tmp_path / "v.json"
     main(["vary", SALSA, "--keyframes", "4", "--perturb", "0.1", "--out", str(out)])
     for argv in (["plot-attractor", str(out), "--out", str(tmp_path / "r.png")],
+                 ["plot-attractor", str(out), "--plane", "xz", "--out", str(tmp_path / "p.png")],
                  ["plot-attractor", SALSA, "--keyframes", "4", "--plane", "xy", "--out", str(tmp_path / "s.png")]):
         assert main(argv) == 0
         png = (tmp_path / argv[-1].rsplit("/", 1)[-1]).read_bytes()
