@@ -50,6 +50,8 @@ class VariationSpec:
     transient: int = 1000
     seed: int = 0
     cue_perturbation: float = 0.05   # size of a /perturb with no argument, and the top of a perturb CC
+    # systems a /system cue may pick, by registered name -> System; resolved at load (the show's own first)
+    systems: Mapping[str, Any] = field(default_factory=dict)
 
 
 @dataclass(frozen=True)
@@ -335,14 +337,39 @@ def _variation(c: _Checker, data: Any) -> VariationSpec:
         "perturbation": (perturbation, None), "faithful_for": (c.bounded(bounds.FAITHFUL_FOR), None),
         "skip": (c.bounded(bounds.SKIP), 8), "step": (c.bounded(bounds.STEP), 0.01),
         "transient": (c.bounded(bounds.TRANSIENT), 1000), "seed": (c.bounded(bounds.SEED), 0),
-        "cue_perturbation": (c.number(0.0, open_lo=True), 0.05),
+        "cue_perturbation": (c.number(0.0, open_lo=True), 0.05), "systems": (_system_list(c), None),
     })
     if t["perturbation"] is not None and t["faithful_for"] is not None:
         raise c.fail("variation.faithful_for", "give perturbation or faithful_for, not both")
     if t["perturbation"] is None:
         t["perturbation"] = 1e-3 if t["faithful_for"] is None else 0.0
     _check_system(c, t["system"], t["params"])
+    t["systems"] = _declared_systems(c, t["system"], t["systems"])
     return VariationSpec(**t)
+
+
+def _system_list(c: _Checker) -> Validator:
+    def check(value: Any, where: str) -> tuple[str, ...]:
+        if not isinstance(value, list) or not value:
+            raise c.fail(where, "must be a non-empty list of system names (or package.module:attribute)")
+        return tuple(c.string(allow_empty=False)(v, f"{where}[{i}]") for i, v in enumerate(value))
+    return check
+
+
+def _declared_systems(c: _Checker, own: str, entries: tuple[str, ...] | None) -> dict[str, Any]:
+    """The systems cues may pick, by registered name; a package.module:attribute entry is imported here,
+    at load time, from the show file. Default: the show's own system and every registered one."""
+    from chaoperform.chaos.systems import get_system, system_names
+
+    first = get_system(own)
+    out = {first.name: first}
+    for i, entry in enumerate(entries if entries is not None else system_names()):
+        try:
+            system = get_system(entry)
+        except InputError as err:
+            raise c.fail(f"variation.systems[{i}]", err.message) from None
+        out.setdefault(system.name, system)
+    return out
 
 
 def _check_system(c: _Checker, name: str, params: Mapping[str, float]) -> None:

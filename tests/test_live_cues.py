@@ -9,13 +9,16 @@ import mido
 from pythonosc import osc_message, osc_message_builder
 from pythonosc.udp_client import SimpleUDPClient
 
-from chaoperform.live.cues.base import Cue, CueBoard, make_cue
+from chaoperform.chaos.systems import get_system
+from chaoperform.live.cues.base import Cue, CueBoard
 from chaoperform.live.cues.keyboard import KeyboardInput
 from chaoperform.live.cues.midi import MidiInput
 from chaoperform.live.cues.osc import OscInput
+from chaoperform.live.cues.rules import CueRules
 from chaoperform.show import MidiSpec, TempoSpec
 
 TEMPO = TempoSpec(60.0, "kpm", range=(20.0, 160.0))
+RULES = CueRules(TEMPO, ("lead", "follow"), {n: get_system(n) for n in ("lorenz", "rossler")}, 2.0, 0.5)
 
 
 def collect(board: CueBoard, n: int, timeout: float = 3.0) -> list[Cue]:
@@ -29,7 +32,7 @@ def collect(board: CueBoard, n: int, timeout: float = 3.0) -> list[Cue]:
 
 def test_osc_over_udp():
     board = CueBoard()
-    osc = OscInput(board, TEMPO, port=0)
+    osc = OscInput(board, RULES, port=0)
     osc.start()
     try:
         client = SimpleUDPClient("127.0.0.1", osc.port)
@@ -45,6 +48,8 @@ def test_osc_over_udp():
         client.send_message("/elsewhere/stop", [])                # not ours
         cues = collect(board, 7)
         assert not board.stop_requested
+        assert [r.reason for r in board.drain_refusals()] == [
+            "tempo -4 outside the show's range 20..160 kpm", "unknown OSC address"]
         client.send_message("/chaoperform/stop", [])
         assert board.wait_stop(3.0)
         # /status answers the sender (TouchOSC / QLab feedback)
@@ -55,12 +60,20 @@ def test_osc_over_udp():
                         ("127.0.0.1", osc.port))
             reply = osc_message.OscMessage(sock.recv(1024))
         assert reply.address == "/chaoperform/status" and reply.params == ["run", 12.5, "lead", 3, 90.0, 0]
+        # the runtime appends the refusal count and the last refusal
+        osc.status = lambda: ("run", 1.0, "lead", 3, 90.0, 0, board.refused, board.last_refusal_text())
+        with socket.socket(socket.AF_INET, socket.SOCK_DGRAM) as sock:
+            sock.settimeout(3.0)
+            sock.sendto(osc_message_builder.OscMessageBuilder("/chaoperform/status").build().dgram,
+                        ("127.0.0.1", osc.port))
+            reply = osc_message.OscMessage(sock.recv(1024))
+        assert reply.params[6] == 2 and reply.params[7].startswith("/elsewhere/stop (osc 127.0.0.1:")
     finally:
         osc.close()
     by_name = {c.name: c for c in cues}
     assert [c.value for c in cues if c.name == "tempo"] in ([90.5, 90.0], [90.0, 90.5])
     assert by_name["hold"].value is None and sum(c.name == "hold" for c in cues) == 1
-    assert by_name["perturb"].value is None
+    assert by_name["perturb"].value == 0.5              # the show's cue perturbation
     assert by_name["system"].value == "rossler" and by_name["piece"].value == "follow"
     assert "original" in by_name and all(c.source.startswith("osc 127.0.0.1:") for c in cues)
     assert board.stop_cue.name == "stop"
@@ -68,8 +81,8 @@ def test_osc_over_udp():
 
 def test_stop_latches_until_rearm():
     board = CueBoard()
-    board.post(make_cue("stop", None, "key 'q'"))
-    board.post(make_cue("stop", None, "osc"))
+    RULES.post(board, "stop", None, "key 'q'")
+    RULES.post(board, "stop", None, "osc")
     assert board.stop_requested and board.stop_cue.source == "key 'q'"
     assert [c.source for c in board.drain()] == ["key 'q'", "osc"]
     assert board.stop_requested
@@ -77,17 +90,21 @@ def test_stop_latches_until_rearm():
     assert not board.stop_requested and board.stop_cue is None
 
 
-def test_make_cue_validates():
-    assert make_cue("tempo", "fast", "x") is None
-    assert make_cue("tempo", float("nan"), "x") is None
-    assert make_cue("system", "", "x") is None
-    assert make_cue("warp", None, "x") is None
-    assert make_cue("perturb", 0.25, "x").value == 0.25
+def test_rules_refuse_with_a_reason():
+    board = CueBoard()
+    assert not RULES.post(board, "tempo", "fast", "x")
+    assert not RULES.post(board, "tempo", float("nan"), "x")
+    assert not RULES.post(board, "system", "", "x")
+    assert not RULES.post(board, "warp", None, "x")
+    assert RULES.post(board, "perturb", 0.25, "x") and board.drain()[0].value == 0.25
+    assert [r.reason for r in board.drain_refusals()] == [
+        "tempo takes a number, got str", "tempo nan is not finite",
+        "no system ''; the show declares lorenz, rossler", "unknown cue 'warp'"]
 
 
 def midi_cues(data: bytes, spec: MidiSpec) -> list[Cue]:
     board = CueBoard()
-    midi = MidiInput(board, spec, TEMPO, cue_perturbation=0.5)
+    midi = MidiInput(board, spec, RULES)
     parser = mido.Parser()
     parser.feed(data)
     for message in parser:
@@ -120,7 +137,7 @@ def test_midi_notes_cc_and_show_control():
 
 def test_midi_stop_latches_board():
     board = CueBoard()
-    midi = MidiInput(board, MidiSpec(enabled=True, notes={48: "stop"}), TEMPO, 0.5)
+    midi = MidiInput(board, MidiSpec(enabled=True, notes={48: "stop"}), RULES)
     parser = mido.Parser()
     parser.feed(bytes([0x90, 48, 127]))
     midi.handle(parser.get_message())
@@ -129,14 +146,13 @@ def test_midi_stop_latches_board():
 
 def test_keyboard_mapping():
     board = CueBoard()
-    keys = KeyboardInput(board, ["lead", "follow"], ["lorenz", "rossler"], tempo=lambda: 100.0,
-                         cue_perturbation=0.3, system=lambda: "lorenz")
+    keys = KeyboardInput(board, RULES, tempo=lambda: 100.0, system=lambda: "lorenz")
     for key in "hfr op+-2y9a":
         keys.handle(key)
     cues = board.drain()
     assert [c.name for c in cues] == ["hold", "freeze", "resume", "resume", "original", "perturb", "tempo",
                                       "tempo", "piece", "system", "rearm"]
-    assert cues[5].value == 0.3 and abs(cues[6].value - 110.0) < 1e-9 and abs(cues[7].value - 100 / 1.1) < 1e-9
+    assert cues[5].value == 0.5 and abs(cues[6].value - 110.0) < 1e-9 and abs(cues[7].value - 100 / 1.1) < 1e-9
     assert cues[8].value == "follow" and cues[9].value == "rossler"
     keys.handle("q")
     assert board.stop_requested

@@ -17,7 +17,7 @@ import numpy as np
 
 from chaoperform.chaos.integrate import Sampling, State
 from chaoperform.chaos.partition import AttractorPartition, displaced
-from chaoperform.chaos.systems.base import get_system
+from chaoperform.chaos.systems.base import System, get_system
 
 Perturbation = float | Sequence[float]
 Progress = Callable[[int], None]
@@ -78,10 +78,13 @@ class VariationStream(Iterator[int]):
             self.perturbation = 0.0
             self._restart(self.partition.x0)
 
-    def set_system(self, name: str, params: Mapping[str, float] | None = None) -> None:
-        """Re-partition the same number of keyframes on another system and restart from its x0 + perturbation."""
+    def set_system(self, system: System | str, params: Mapping[str, float] | None = None) -> None:
+        """Re-partition the same number of keyframes on another system and restart from its x0 + perturbation.
+
+        Give a System (as the live cues do) to stay clear of the registry; a name is looked up there.
+        """
         old = self.partition.sampling
-        sampling = Sampling(get_system(name), params or {}, old.h, old.transient, old.skip)
+        sampling = Sampling(get_system(system), params or {}, old.h, old.transient, old.skip)
         partition = AttractorPartition(self.partition.n, sampling)
         start = displaced(partition.x0, self.perturbation)
         with self._lock:

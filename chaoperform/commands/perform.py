@@ -28,13 +28,13 @@ import argparse
 from dataclasses import replace
 from pathlib import Path
 
-from chaoperform.chaos.systems import system_names
 from chaoperform import bounds
 from chaoperform.errors import InputError
 from chaoperform.live.cues.base import CueBoard, CueInput
 from chaoperform.live.cues.keyboard import KeyboardInput
 from chaoperform.live.cues.midi import MidiInput
 from chaoperform.live.cues.osc import OscInput
+from chaoperform.live.cues.rules import rules_for
 from chaoperform.live.driver import PieceDriver
 from chaoperform.live.lookahead import Lookahead
 from chaoperform.live.runtime import Settings
@@ -114,27 +114,26 @@ def run(args: argparse.Namespace) -> int:
     session = session_for(show, figure, args, settings_for(show, figure), show.title)
     with variation_errors(show):
         pieces = load_pieces(show, figure)
+    rules = rules_for(show)
     board = CueBoard()
     inputs: list[CueInput] = []
     if show.osc.enabled and not args.no_osc:
-        inputs.append(OscInput(board, show.tempo, show.osc.host, show.osc.port if args.osc_port is None else args.osc_port))
+        inputs.append(OscInput(board, rules, show.osc.host, show.osc.port if args.osc_port is None else args.osc_port))
     if show.midi.enabled:
-        inputs.append(MidiInput(board, show.midi, show.tempo, show.variation.cue_perturbation))
+        inputs.append(MidiInput(board, show.midi, rules))
     lookahead = Lookahead(pieces, show.opening, show.control.lookahead)
     lookahead.start()
     drivers: list[PieceDriver] = []
 
     def make_driver(log, gate) -> PieceDriver:
-        driver = PieceDriver(figure, lookahead, show.tempo, show.control.rate_hz, log, show.variation.system,
+        driver = PieceDriver(figure, lookahead, show.tempo, show.control.rate_hz, log, next(iter(rules.systems)),
                              limits=(gate.lower, gate.upper))
         drivers.append(driver)
         return driver
 
     if show.keys and KeyboardInput.available():
-        inputs.append(KeyboardInput(board, list(show.pieces), system_names(),
-                                    tempo=lambda: drivers[0].tempo if drivers else show.tempo.value,
-                                    cue_perturbation=show.variation.cue_perturbation,
-                                    system=lambda: drivers[0].system if drivers else show.variation.system))
+        inputs.append(KeyboardInput(board, rules, tempo=lambda: drivers[0].tempo if drivers else show.tempo.value,
+                                    system=lambda: drivers[0].system if drivers else ""))
     session.header = {"show": str(show.path), "pieces": {n: str(p.source) for n, p in show.pieces.items()},
                       "opening": show.opening, "variation": {
                           "system": show.variation.system, "perturbation": {n: p.perturbation for n, p in pieces.items()},

@@ -20,6 +20,7 @@ from chaoperform.errors import InputError
 from chaoperform.live.cues.base import CueBoard, CueInput
 from chaoperform.live.cues.keyboard import KeyboardInput
 from chaoperform.live.cues.osc import OscInput
+from chaoperform.live.cues.rules import replay_rules
 from chaoperform.live.log import read_log
 from chaoperform.live.replay import ReplayDriver
 from chaoperform.live.runtime import Settings
@@ -59,10 +60,10 @@ def run(args: argparse.Namespace) -> int:
     session = Session(f"replay of {header.get('title', args.log_file)}", figure, backend, args.port, args.baud,
                       log_path, preview, settings, {"replay_of": str(args.log_file)})
     board = CueBoard()
+    rules = replay_rules(TempoSpec(60.0, "kpm", range=(6.0, 240.0)))
     inputs: list[CueInput] = []
     if args.osc_port is not None:
-        inputs.append(OscInput(board, TempoSpec(60.0, "kpm", range=(6.0, 240.0)), port=args.osc_port))
+        inputs.append(OscInput(board, rules, port=args.osc_port))
     if KeyboardInput.available():
-        inputs.append(KeyboardInput(board, [], [], tempo=lambda: driver.speed * 60.0, cue_perturbation=0.0,
-                                    system=lambda: ""))
+        inputs.append(KeyboardInput(board, rules, tempo=lambda: driver.speed * 60.0, system=lambda: ""))
     return run_session(session, board, lambda log, gate: driver, inputs)

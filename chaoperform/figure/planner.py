@@ -19,6 +19,8 @@ import numpy as np
 # A tick later than this many control periods is integrated as if it were this late (the gate's step clamp
 # uses the same bound, so a planner that follows its limits never trips the clamp).
 LATE_TICK_PERIODS = 2.0
+# tempi (keyframes per minute) whose segment times stay well inside float range (no overflow to NaN)
+TEMPO_RANGE_KPM = (1e-6, 1e5)
 
 
 @dataclass(frozen=True)
@@ -267,8 +269,9 @@ class Planner:
     @staticmethod
     def _valid_tempo(tempo: float) -> float:
         tempo = float(tempo)
-        if not (tempo > 0 and np.isfinite(tempo)):
-            raise ValueError(f"tempo must be a positive number of keyframes per minute, got {tempo!r}")
+        if not TEMPO_RANGE_KPM[0] <= tempo <= TEMPO_RANGE_KPM[1]:
+            raise ValueError(f"tempo must be {TEMPO_RANGE_KPM[0]:g}..{TEMPO_RANGE_KPM[1]:g} keyframes per minute, "
+                             f"got {tempo!r}")
         return tempo
 
 

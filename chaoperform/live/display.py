@@ -80,7 +80,9 @@ class LiveStatus:
         return table
 
     def _cues(self) -> Table:
-        table = Table(box=None, padding=(0, 1), title="cues", title_justify="left", title_style="dim")
+        refused = self.runtime.board.refused
+        table = Table(box=None, padding=(0, 1), title=f"cues ({refused} refused)" if refused else "cues",
+                      title_justify="left", title_style="bold red" if refused else "dim")
         for t, what, source, note in list(self.runtime.cue_log)[-6:]:
             table.add_row(f"{t:7.1f}", what, source, Text(note or "ok", "red" if note else "green"))
         return table

@@ -3,7 +3,8 @@
 It keeps two keyframes queued in the planner (so keyframes are passed without stopping), records which
 keyframe the figure is heading for, and maps cues: tempo (re-times the segment under way), hold (arrive
 and rest), freeze (decelerate now), resume, and the stream cues, which flush what was queued so the new
-itinerary starts after the move under way.
+itinerary starts after the move under way. Cues arrive validated (chaoperform.live.cues.rules, on the input
+threads): nothing here parses, imports or looks anything up.
 """
 
 from __future__ import annotations
@@ -12,8 +13,6 @@ from collections import deque
 
 import numpy as np
 
-from chaoperform.chaos.systems.base import get_system
-from chaoperform.errors import InputError
 from chaoperform.figure.planner import Planner
 from chaoperform.live.cues.base import STREAM_CUES, Cue
 from chaoperform.live.log import ShowLog
@@ -94,9 +93,8 @@ class PieceDriver:
         elif cue.name == "resume":
             p.resume(t)
         elif cue.name in STREAM_CUES:
-            problem = self._check_stream_cue(cue)
-            if problem:
-                return problem
+            if cue.name == "piece" and cue.value not in self.lookahead.sources:   # a Cue made past the rules
+                return f"no piece {cue.value!r}; pieces: {', '.join(self.lookahead.sources)}"
             self.lookahead.request(cue)
             p.clear()
             self.queued.clear()
@@ -138,16 +136,6 @@ class PieceDriver:
         self.log.record("keyframe", t, piece=keyframe.piece, index=keyframe.index, cell=keyframe.cell,
                         inserted=keyframe.inserted, corpus=keyframe.corpus, generation=keyframe.generation,
                         angles=np.round(keyframe.angles, 6))
-
-    def _check_stream_cue(self, cue: Cue) -> str | None:
-        if cue.name == "piece" and cue.value not in self.lookahead.sources:
-            return f"no piece {cue.value!r}; pieces: {', '.join(self.lookahead.sources)}"
-        if cue.name == "system":
-            try:
-                get_system(str(cue.value))
-            except InputError as err:
-                return err.message
-        return None
 
     def _results(self, t: float) -> None:
         while self.lookahead.results:

@@ -37,12 +37,15 @@ class PieceSource:
         self.keys = self.motion.select(self.frames)
         self.retargeter = Retargeter(figure, self.motion.skeleton, source=str(spec.source))
         self.angles = np.asarray(self.retargeter.retarget_motion(self.keys), dtype=float)
-        sampling = Sampling(get_system(variation.system), variation.params, variation.step, variation.transient,
-                            variation.skip)
+        system = get_system(variation.system)
+        sampling = Sampling(system, variation.params, variation.step, variation.transient, variation.skip)
         self.partition = AttractorPartition(len(self.frames), sampling)
-        self.perturbation = (faithful_for(self.partition, variation.faithful_for)
+        # a show takes the nearest achievable K (the show log's header records the perturbation used)
+        self.perturbation = (faithful_for(self.partition, variation.faithful_for, tolerance=None).perturbation
                              if variation.faithful_for is not None else variation.perturbation)
-        self.cue_perturbation = variation.cue_perturbation
+        self.systems = variation.systems
+        self.own_system = system.name
+        self.params = variation.params
         self.stream = VariationStream(self.partition, self.perturbation)
         self.smoother = self._smoother(variation.seed) if spec.smoothing != "none" else None
         self.prev: int | None = None
@@ -84,11 +87,14 @@ class PieceSource:
 
     def apply(self, cue: Cue) -> None:
         if cue.name == "perturb":
-            self.stream.perturb(self.cue_perturbation if cue.value is None else cue.value)
+            self.stream.perturb(float(cue.value))
         elif cue.name == "original":
             self.stream.return_to_original()
         elif cue.name == "system":
-            self.stream.set_system(str(cue.value))
+            name = str(cue.value)       # a declared system, resolved at load: no import here
+            if name not in self.systems:
+                raise InputError("cue", "system", f"{name!r} is not among the show's systems")
+            self.stream.set_system(self.systems[name], self.params if name == self.own_system else None)
         else:
             raise InputError("cue", cue.name, "not a stream cue")
 

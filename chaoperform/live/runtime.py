@@ -342,6 +342,14 @@ class Runtime:
 
     # --- cues, monitor and faults ------------------------------------------------------------------
     def _cues(self, t: float) -> None:
+        for refused in self.board.drain_refusals():     # refused on the input threads, with the reason
+            self.cue_log.append((t, refused.describe(), refused.source, refused.reason))
+            self.log.record("cue", t, cue=refused.name, value=refused.raw, source=refused.source, accepted=False,
+                            note=refused.reason, latency_s=time.perf_counter() - refused.time)
+        dropped_cues, dropped_refusals = self.board.take_dropped()
+        if dropped_cues or dropped_refusals:
+            self._event("cues_dropped", cues=dropped_cues, refusals=dropped_refusals,
+                        note="more cues arrived than the loop takes: the oldest waiting were dropped")
         for cue in self.board.drain():
             self.cues_seen += 1
             if cue.name == "stop":
@@ -399,11 +407,13 @@ class Runtime:
             self.stop_latency_ticks = (written.sent - self._stop_requested_at) * self.s.rate_hz
 
     def status_message(self) -> tuple:
-        """(phase, show time, piece, keyframe index or -1, tempo, inserted 0/1) for an OSC /status reply."""
+        """(phase, show time, piece, keyframe index or -1, tempo, inserted 0/1, cues refused, the last refusal
+        or "") for an OSC /status reply."""
         d = self.driver.status()
         index = d.get("keyframe")
         return (self.phase, round(float(self.t), 3), str(d.get("piece", "")), -1 if index is None else int(index),
-                float(d.get("tempo", 0.0)), int(bool(d.get("inserted"))))
+                float(d.get("tempo", 0.0)), int(bool(d.get("inserted"))), self.board.refused,
+                self.board.last_refusal_text())
 
     # --- helpers -----------------------------------------------------------------------------------
     def _read_present(self) -> np.ndarray:

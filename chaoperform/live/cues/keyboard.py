@@ -1,7 +1,9 @@
 """Terminal keyboard cues, only when stdin is a TTY (cbreak mode, restored on close).
 
   h hold   f freeze   r or space resume   o original   p perturb   y next system
-  + / - tempo up / down 10 %   1..9 switch piece   q, x or Esc stop   a re-arm
+  + / - tempo up / down 10 % (within the show's range)   1..9 switch piece   q, x or Esc stop   a re-arm
+
+Keys go through the show's CueRules like OSC and MIDI; y cycles through the systems the show declares.
 """
 
 from __future__ import annotations
@@ -10,9 +12,10 @@ import os
 import select
 import sys
 import threading
-from collections.abc import Callable, Sequence
+from collections.abc import Callable
 
-from chaoperform.live.cues.base import CueBoard, make_cue
+from chaoperform.live.cues.base import CueBoard
+from chaoperform.live.cues.rules import CueRules
 
 KEYS = {"h": "hold", "f": "freeze", "r": "resume", " ": "resume", "o": "original", "q": "stop", "x": "stop",
         "\x1b": "stop", "a": "rearm"}
@@ -20,14 +23,14 @@ HELP = "keys: h hold, f freeze, r resume, o original, p perturb, y system, +/- t
 
 
 class KeyboardInput:
-    def __init__(self, board: CueBoard, pieces: Sequence[str], systems: Sequence[str],
-                 tempo: Callable[[], float], cue_perturbation: float, system: Callable[[], str]) -> None:
+    def __init__(self, board: CueBoard, rules: CueRules, tempo: Callable[[], float],
+                 system: Callable[[], str]) -> None:
         self.board = board
-        self.pieces = list(pieces)
-        self.systems = list(systems)
+        self.rules = rules
+        self.pieces = list(rules.pieces)
+        self.systems = list(rules.systems)
         self.tempo = tempo
         self.system = system
-        self.cue_perturbation = cue_perturbation
         self.description = "keyboard (" + HELP + ")"
         self._stop = threading.Event()
         self._saved = None
@@ -41,18 +44,20 @@ class KeyboardInput:
         """Post the cue one key press maps to."""
         source = f"key {key!r}"
         if key in KEYS:
-            self.board.post(make_cue(KEYS[key], None, source))
+            self.rules.post(self.board, KEYS[key], None, source)
         elif key == "p":
-            self.board.post(make_cue("perturb", self.cue_perturbation, source))
-        elif key in "+=-" and key:
-            self.board.post(make_cue("tempo", self.tempo() * (1.1 if key in "+=" else 1 / 1.1), source))
+            self.rules.post(self.board, "perturb", None, source)
+        elif key and key in "+=-":
+            lo, hi = self.rules.tempo.range
+            tempo = min(max(self.tempo() * (1.1 if key in "+=" else 1 / 1.1), lo), hi)
+            self.rules.post(self.board, "tempo", tempo, source)
         elif key == "y" and self.systems:
             current = self.system()
             following = self.systems[(self.systems.index(current) + 1) % len(self.systems)] \
                 if current in self.systems else self.systems[0]
-            self.board.post(make_cue("system", following, source))
+            self.rules.post(self.board, "system", following, source)
         elif key.isdigit() and 1 <= int(key) <= len(self.pieces):
-            self.board.post(make_cue("piece", self.pieces[int(key) - 1], source))
+            self.rules.post(self.board, "piece", self.pieces[int(key) - 1], source)
 
     def start(self) -> None:
         import termios

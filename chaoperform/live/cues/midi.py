@@ -3,24 +3,26 @@
 Note-on (velocity > 0) of a mapped note posts its cue ("hold", "piece salsa", ...). A mapped controller
 sweeps "tempo" over the show's tempo range or "perturb" from 0 to the show's cue perturbation (0 is
 ignored). MSC (F0 7F dev 02 fmt cmd ... F7): GO and RESUME resume, STOP freezes, ALL_OFF stops.
-`handle(message)` is the whole logic, so tests feed it bytes through mido.Parser without any MIDI port.
+Every cue goes through the show's CueRules on mido's callback thread, like OSC: a refusal is posted with
+its reason. `handle(message)` is the whole logic, so tests feed it bytes through mido.Parser without a port.
 """
 
 from __future__ import annotations
 
 from chaoperform.errors import InputError
-from chaoperform.live.cues.base import CueBoard, make_cue
-from chaoperform.show import MidiSpec, TempoSpec
+from chaoperform.live.cues.base import CueBoard
+from chaoperform.live.cues.rules import CueRules, parse_mapped
+from chaoperform.show import MidiSpec
 
 MSC_COMMANDS = {0x01: "resume", 0x02: "freeze", 0x03: "resume", 0x08: "stop"}
 
 
 class MidiInput:
-    def __init__(self, board: CueBoard, spec: MidiSpec, tempo: TempoSpec, cue_perturbation: float) -> None:
+    def __init__(self, board: CueBoard, spec: MidiSpec, rules: CueRules) -> None:
         self.board = board
         self.spec = spec
-        self.tempo = tempo
-        self.cue_perturbation = cue_perturbation
+        self.rules = rules
+        self.notes = {note: parse_mapped(text) for note, text in spec.notes.items()}
         self.port = None
         self.description = f"MIDI {spec.input or '(first input)'}"
 
@@ -28,10 +30,8 @@ class MidiInput:
         """Post the cue a mido message maps to, if any."""
         if self.spec.channel is not None and getattr(message, "channel", self.spec.channel - 1) != self.spec.channel - 1:
             return
-        if message.type == "note_on" and message.velocity > 0 and message.note in self.spec.notes:
-            word, _, arg = self.spec.notes[message.note].partition(" ")
-            value = arg or (self.cue_perturbation if word == "perturb" else None)
-            self.board.post(make_cue(word, value, f"midi note {message.note}"))
+        if message.type == "note_on" and message.velocity > 0 and message.note in self.notes:
+            self.rules.post(self.board, *self.notes[message.note], f"midi note {message.note}")
         elif message.type == "control_change" and message.control in self.spec.cc:
             self._controller(self.spec.cc[message.control], message.value, f"midi cc {message.control}")
         elif message.type == "sysex":
@@ -40,15 +40,14 @@ class MidiInput:
     def _controller(self, name: str, value: int, source: str) -> None:
         fraction = value / 127.0
         if name == "tempo":
-            lo, hi = self.tempo.range
-            self.board.post(make_cue("tempo", lo + fraction * (hi - lo), source))
+            self.rules.post_fader(self.board, fraction, source)
         elif value > 0:
-            self.board.post(make_cue("perturb", fraction * self.cue_perturbation, source))
+            self.rules.post(self.board, "perturb", fraction * self.rules.cue_perturbation, source)
 
     def _show_control(self, data: tuple[int, ...]) -> None:
         # data excludes F0/F7: 7F <device> 02 <format> <command> ...
         if len(data) >= 5 and data[0] == 0x7F and data[2] == 0x02 and data[4] in MSC_COMMANDS:
-            self.board.post(make_cue(MSC_COMMANDS[data[4]], None, f"midi msc 0x{data[4]:02x}"))
+            self.rules.post(self.board, MSC_COMMANDS[data[4]], None, f"midi msc 0x{data[4]:02x}")
 
     def start(self) -> None:
         import mido

@@ -1,14 +1,20 @@
-"""OSC cues over UDP (python-osc ThreadingOSCUDPServer), friendly to QLab Network cues and TouchOSC.
+"""OSC cues over UDP (python-osc), friendly to QLab Network cues and TouchOSC.
 
-Addresses, under /chaoperform:
+Addresses, under /chaoperform (exact: no OSC wildcard patterns):
   /tempo f            tempo in the show's unit (keyframes per minute, or BPM when the show sets bpm)
   /tempo/fader f      0..1 swept over the show's tempo range (a TouchOSC fader)
   /perturb [f]        jump to a new initial condition near the attractor; f = size (default: the show's)
-  /system s           switch chaotic system (lorenz, rossler, ...)
+  /system s           switch to one of the chaotic systems the show declares (variation.systems)
   /piece s            switch to another piece of the show
   /hold /freeze /resume /original /stop /rearm   triggers
   /status             replies to the sender: /chaoperform/status phase t piece keyframe tempo inserted
-A trigger whose first argument is 0 is ignored: that is a TouchOSC button being released.
+                      refused last_refusal
+A trigger whose one argument is 0 is ignored: that is a TouchOSC button being released.
+
+Numbers must be int32, float32 or float64 (type tags i, f, d); names are strings (s). Anything else (int64,
+rgba, MIDI, booleans, blobs, arrays, nil, time tags, a wrong count), an unknown address, a malformed
+packet: each is refused with its reason, on the server's one thread, and never reaches the control loop.
+Bundles are taken apart and their messages acted on when they arrive (time tags are not waited for).
 """
 
 from __future__ import annotations
@@ -17,64 +23,129 @@ import threading
 from collections.abc import Callable
 
 from pythonosc.dispatcher import Dispatcher
-from pythonosc.osc_server import ThreadingOSCUDPServer
+from pythonosc.osc_message import OscMessage
+from pythonosc.osc_packet import OscPacket
+from pythonosc.osc_server import BlockingOSCUDPServer
+from pythonosc.parsing import osc_types
 
 from chaoperform.errors import InputError
-from chaoperform.live.cues.base import CUE_VALUES, CueBoard, make_cue
-from chaoperform.show import TempoSpec
+from chaoperform.live.cues.base import CUE_VALUES, CueBoard
+from chaoperform.live.cues.rules import CueRules, bounded
 
 PREFIX = "/chaoperform"
+NUMBER_TAGS = frozenset("ifd")
+TAG_NAMES = {"i": "int32", "f": "float32", "d": "float64", "s": "string", "h": "int64", "r": "rgba",
+             "m": "midi", "T": "true", "F": "false", "N": "nil", "b": "blob", "t": "time tag", "[": "array",
+             "]": "array", "c": "char", "S": "symbol", "I": "impulse"}
+MESSAGES_PER_PACKET = 64        # a bundle's messages beyond this are refused as one
+Status = Callable[[], "tuple | None"]
 
 
-def osc_dispatcher(board: CueBoard, tempo: TempoSpec,
-                   status: Callable[[], tuple | None] | None = None) -> Dispatcher:
-    """The address map: each handler only posts a cue; /status answers with `status()` when given."""
-    dispatcher = Dispatcher()
+def type_tags(message: OscMessage) -> str:
+    """The message's type tag string without the comma ("" for no arguments)."""
+    dgram = message.dgram
+    _, index = osc_types.get_string(dgram, 0)
+    return osc_types.get_string(dgram, index)[0][1:] if dgram[index:] else ""
 
-    def source(client: tuple) -> str:
-        return f"osc {client[0]}:{client[1]}"
 
-    def handler(name: str):
-        kind = CUE_VALUES[name]
+def _describe(tags: str) -> str:
+    shown = ", ".join(TAG_NAMES.get(tag, repr(tag)) for tag in tags[:8]) + (", ..." if len(tags) > 8 else "")
+    return shown or "no argument"
 
-        def handle(client: tuple, address: str, *args: object) -> None:
-            if kind is None:
-                if args and isinstance(args[0], (int, float)) and not args[0]:
-                    return
-                board.post(make_cue(name, None, source(client)))
-            elif args:
-                board.post(make_cue(name, args[0], source(client)))
-            elif name == "perturb":
-                board.post(make_cue(name, None, source(client)))
-        return handle
 
-    def fader(client: tuple, address: str, *args: object) -> None:
-        if args and isinstance(args[0], (int, float)):
-            lo, hi = tempo.range
-            board.post(make_cue("tempo", lo + min(max(float(args[0]), 0.0), 1.0) * (hi - lo), source(client)))
+class CueDispatcher(Dispatcher):
+    """The /chaoperform address map: type-checks each message and posts a validated cue or a refusal."""
 
-    for name in CUE_VALUES:
-        dispatcher.map(f"{PREFIX}/{name}", handler(name), needs_reply_address=True)
-    dispatcher.map(f"{PREFIX}/tempo/fader", fader, needs_reply_address=True)
-    def report(address: str, *args: object) -> tuple | None:
-        values = status() if status is not None else None
-        return (f"{PREFIX}/status", *values) if values else None
+    def __init__(self, board: CueBoard, rules: CueRules, status: Status | None = None) -> None:
+        super().__init__(strict_timing=False)
+        self.board = board
+        self.rules = rules
+        self.status = status
+        self.addresses = {f"{PREFIX}/{name}": name for name in CUE_VALUES}
+        self.addresses[f"{PREFIX}/tempo/fader"] = "tempo/fader"
+        self.addresses[f"{PREFIX}/status"] = "status"
 
-    dispatcher.map(f"{PREFIX}/status", report)
-    return dispatcher
+    def call_handlers_for_packet(self, data: bytes, client_address: tuple) -> list:
+        """Handle one datagram; returns the replies (a /status answer) for the sender."""
+        source = f"osc {client_address[0]}:{client_address[1]}"
+        try:
+            messages = [timed.message for timed in OscPacket(data).messages]
+        except Exception as err:   # noqa: BLE001 - python-osc raises several types (and RecursionError)
+            self.board.refuse("osc", data[:32], source, f"malformed OSC packet ({type(err).__name__})")
+            return []
+        if len(messages) > MESSAGES_PER_PACKET:
+            self.board.refuse("osc", f"{len(messages)} messages", source,
+                              f"bundle of {len(messages)} messages (at most {MESSAGES_PER_PACKET})")
+            return []
+        replies = []
+        for message in messages:
+            try:
+                reply = self.handle(message, source)
+            except Exception as err:   # noqa: BLE001 - one bad message never stops the server thread
+                self.board.refuse("osc", message.dgram[:32], source, f"malformed OSC message ({type(err).__name__})")
+                continue
+            if reply is not None:
+                replies.append(reply)
+        return replies
+
+    def handle(self, message: OscMessage, source: str) -> tuple | None:
+        address = message.address
+        name = self.addresses.get(address)
+        if name is None:
+            self.board.refuse(bounded(address), None, source, "unknown OSC address")
+            return None
+        tags, args = type_tags(message), message.params
+        if name == "status":
+            values = self.status() if self.status is not None else None
+            return (f"{PREFIX}/status", *values) if values else None
+        problem = self._arguments(name, tags)
+        if problem:
+            self.board.refuse(name, args[0] if len(args) == 1 else tags, source, problem)
+        elif name == "tempo/fader":
+            self.rules.post_fader(self.board, args[0], source)
+        elif CUE_VALUES[name] is not None:
+            self.rules.post(self.board, name, args[0] if args else None, source)
+        elif not args or args[0] != 0:        # a trigger; 0 is a TouchOSC button release
+            self.rules.post(self.board, name, None, source)
+        return None
+
+    @staticmethod
+    def _arguments(name: str, tags: str) -> str | None:
+        """Why the argument types do not fit the address, or None."""
+        kind = "number" if name == "tempo/fader" else CUE_VALUES[name]
+        if kind == "word":
+            ok, wanted = tags == "s", "one string"
+        elif kind == "number":
+            optional = name == "perturb"
+            ok = (len(tags) == 1 and tags in NUMBER_TAGS) or (optional and not tags)
+            wanted = ("no argument or " if optional else "") + "one number (int32, float32 or float64)"
+        else:
+            ok = not tags or (len(tags) == 1 and tags in NUMBER_TAGS)
+            wanted = "no argument or one number"
+        return None if ok else f"{name} takes {wanted}, got {_describe(tags)}"
+
+
+class _Server(BlockingOSCUDPServer):
+    """One thread handles every datagram in turn (a flood cannot start threads), whole (up to 64 kB)."""
+
+    max_packet_size = 65535
+
+    def verify_request(self, request, client_address) -> bool:
+        return True            # not OSC at all: the dispatcher refuses it as a malformed packet
 
 
 class OscInput:
     """A UDP OSC server on (host, port) in its own thread; port 0 picks a free one (see `.port`)."""
 
-    def __init__(self, board: CueBoard, tempo: TempoSpec, host: str = "127.0.0.1", port: int = 9000) -> None:
-        self.status: Callable[[], tuple] | None = None      # set once the runtime exists
+    def __init__(self, board: CueBoard, rules: CueRules, host: str = "127.0.0.1", port: int = 9000) -> None:
+        self.status: Status | None = None      # set once the runtime exists
+        self.dispatcher = CueDispatcher(board, rules, self._status)
         try:
-            self.server = ThreadingOSCUDPServer((host, port), osc_dispatcher(board, tempo, self._status))
-        except OSError as err:
-            raise InputError("osc.port", None, f"cannot listen on UDP {host}:{port} ({err.strerror}); "
+            self.server = _Server((host, port), self.dispatcher)
+        except (OSError, OverflowError) as err:
+            why = getattr(err, "strerror", None) or str(err)
+            raise InputError("osc.port", None, f"cannot listen on UDP {host}:{port} ({why}); "
                              "choose another with --osc-port") from None
-        self.server.daemon_threads = True
         self.host, self.port = self.server.server_address[:2]
         self.description = f"OSC udp://{self.host}:{self.port}{PREFIX}/..."
         self._thread = threading.Thread(target=self.server.serve_forever, kwargs={"poll_interval": 0.1},
@@ -90,3 +161,4 @@ class OscInput:
         if self._thread.is_alive():
             self.server.shutdown()
         self.server.server_close()
+
