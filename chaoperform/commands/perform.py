@@ -51,6 +51,8 @@ def configure(parser: argparse.ArgumentParser) -> None:
     parser.add_argument("--osc-port", type=bounds.PORT.option, metavar="PORT",
                         help="UDP port for OSC cues (0 = any free port)")
     parser.add_argument("--no-osc", action="store_true", help="do not listen for OSC cues")
+    parser.add_argument("--console", nargs="?", const="127.0.0.1:8765", type=_console_address, metavar="HOST:PORT",
+                        help="serve the operator console in the browser (default 127.0.0.1:8765; port 0 = any free)")
 
 
 def add_overrides(parser: argparse.ArgumentParser) -> None:
@@ -61,6 +63,12 @@ def add_overrides(parser: argparse.ArgumentParser) -> None:
     parser.add_argument("--log", type=Path, metavar="FILE", help="JSON-lines log (default: the show's)")
     parser.add_argument("--preview", type=Path, metavar="FILE", help="preview video .mp4/.gif/.png (default: the show's)")
     parser.add_argument("--no-preview", action="store_true", help="do not render a preview after the show")
+
+
+def _console_address(text: str) -> tuple[str, int]:
+    from chaoperform.console.address import parse_address
+
+    return parse_address(text)
 
 
 def _duration(text: str) -> float | str:
@@ -121,6 +129,10 @@ def run(args: argparse.Namespace) -> int:
         inputs.append(OscInput(board, rules, show.osc.host, show.osc.port if args.osc_port is None else args.osc_port))
     if show.midi.enabled:
         inputs.append(MidiInput(board, show.midi, rules))
+    if args.console is not None:
+        from chaoperform.console import ConsoleInput
+
+        inputs.append(ConsoleInput(board, rules, *args.console, title=show.title))
     lookahead = Lookahead(pieces, show.opening, show.control.lookahead)
     lookahead.start()
     drivers: list[PieceDriver] = []
