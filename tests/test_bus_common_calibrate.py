@@ -104,7 +104,7 @@ def test_calibrate_detects_a_reversed_servo(figure_copy, monkeypatch):
         worker = threading.Thread(target=lambda: result.append(main(
             ["calibrate", str(figure_copy), "--port", emu.port, "--yes", "--servos", "r_el", "--detect-direction"])))
         worker.start()
-        wait_reads(emu, 1)                                            # the zero pose is read
+        wait_reads(emu, 2)                                            # the zero pose is read, and again
         emu.move(5, 2048 - 300)                                       # "positive" makes the ticks fall
         script.line()
         worker.join(timeout=20)
@@ -161,3 +161,72 @@ def test_recalibrating_one_servo_widens_its_old_limits_and_keeps_the_others(figu
     r_el = calibrated.servos[calibrated.index("r_el")]
     assert r_el.lower == pytest.approx(-600 * 2 * math.pi / 4096, abs=1e-4) and r_el.upper == 0.0
     assert calibrated.servos[calibrated.index("r_knee")].zero_offset == 2050
+
+
+def test_a_zero_off_the_figure_is_said_at_once_and_taken_again(figure_copy, monkeypatch, capsys):
+    figure = load_figure(figure_copy)
+    with dynamixel_bus([(s.id, s.model) for s in figure.servos]) as emu:
+        emu.move(5, 2048 + 600)                                       # r_el 53 deg off the figure's zero
+        emu.move(6, 2048 - 30)
+        script = Script(monkeypatch)
+        script.line()                                                 # zero pose
+        result: list[int] = []
+        worker = threading.Thread(target=lambda: result.append(main(
+            ["calibrate", str(figure_copy), "--port", emu.port, "--yes", "--servos", "r_el,l_el", "--rate", "200"])))
+        worker.start()
+        wait_reads(emu, 2)                                            # zeros taken and read back: checked
+        emu.move(5, 2048 + 40)                                        # the horn put right
+        script.line()                                                 # take the zeros again
+        wait_reads(emu, 3)                                            # taken, read back, measuring
+        script.line()                                                 # no range sweep
+        worker.join(timeout=20)
+        assert result == [0]
+    err = " ".join(capsys.readouterr().err.split())                 # rich wraps long lines
+    assert "r_el: zero 2648 ticks: +52.7 deg from the figure's zero_offset 2048" in err
+    assert "l_el: zero 2018 ticks (-2.6 deg from the figure's), ok" in err
+    assert "r_el: zero 2088 ticks (+3.5 deg from the figure's), ok" in err
+    calibrated = load_figure(figure_copy)
+    assert calibrated.servos[calibrated.index("r_el")].zero_offset == 2088
+    assert calibrated.servos[calibrated.index("l_el")].zero_offset == 2018
+
+
+def test_a_zero_whose_limits_leave_the_ticks_is_refused_and_cancel_keeps_no_file(figure_copy, monkeypatch, capsys):
+    figure = load_figure(figure_copy)
+    r_el = figure.servos[figure.index("r_el")]
+    edge = round(4095 - max(abs(r_el.lower), abs(r_el.upper)) * 4096 / (2 * math.pi)) + 5
+    with dynamixel_bus([(s.id, s.model) for s in figure.servos]) as emu:
+        emu.move(5, edge)
+        script = Script(monkeypatch)
+        script.line()
+        script.line("q")
+        assert main(["calibrate", str(figure_copy), "--port", emu.port, "--yes", "--servos", "r_el",
+                     "--zero-tolerance", "180"]) == 1
+    assert "around it reach outside 0..4095 ticks" in " ".join(capsys.readouterr().err.split())
+    assert not figure_copy.with_name("marionette.calibration.toml").exists()
+
+
+def test_the_middle_of_the_measured_range_as_zero_on_feetech(tmp_path, monkeypatch):
+    path = copy_figure(tmp_path, "tabletop")
+    figure = load_figure(path)
+    head = figure.servos[figure.index("head_pan")]
+    with feetech_bus([(s.id, s.model) for s in figure.servos]) as emu:
+        emu.move(head.id, 2100)
+        script = Script(monkeypatch)
+        result: list[int] = []
+        worker = threading.Thread(target=lambda: result.append(main(
+            ["calibrate", str(path), "--port", emu.port, "--yes", "--servos", "head_pan", "--zero", "middle",
+             "--rate", "200"])))
+        worker.start()
+        wait_reads(emu, 2)                                            # start read + the measuring loop
+        emu.move(head.id, 2100 - 300)
+        wait_reads(emu)
+        emu.move(head.id, 2100 + 500)
+        wait_reads(emu)
+        script.line()                                                 # end of the sweep: zero = its middle
+        worker.join(timeout=20)
+        assert result == [0]
+    calibrated = load_figure(path).servos[figure.index("head_pan")]
+    assert calibrated.zero_offset == 2200
+    half = 400 * 2 * math.pi / 4096
+    assert calibrated.lower == pytest.approx(max(head.lower, -half), abs=1e-4)
+    assert calibrated.upper == pytest.approx(min(head.upper, half), abs=1e-4)

@@ -41,10 +41,11 @@ def logical_lines(block: str) -> list[str]:
 
 
 def runnable(line: str) -> str:
-    """The line as the test runs it: '' when marked skip; the SETUP parts of an `&&` chain dropped."""
+    """The line as the test runs it: '' when marked skip; the SETUP parts of an `&&` chain dropped; indentation
+    kept (a heredoc may hold Python)."""
     if SKIP in line:
         return ""
-    parts = [part for part in line.strip().split(" && ") if not part.startswith(SETUP)]
+    parts = [part for part in line.rstrip("\n").split(" && ") if not part.lstrip().startswith(SETUP)]
     return " && ".join(parts) + "\n" if parts else ""
 
 
@@ -55,10 +56,10 @@ def script(page: Path) -> str:
 
 
 def test_conventions_are_applied_as_documented():
-    block = 'chaoperform a && python -m pytest\ncat > f <<EOF\nx \\\ny\nEOF\npython -m pip install -e . && b  # c\n'
+    block = 'chaoperform a && python -m pytest\ncat > f <<EOF\nx \\\ny\n    z\nEOF\npython -m pip install -e . && b  # c\n'
     block += "chaoperform viewer  # doc-test: skip (needs a display)\n"
     assert [runnable(line) for line in logical_lines(block)] == [
-        "chaoperform a\n", "cat > f <<EOF\n", "x \\\ny\n", "EOF\n", "b  # c\n", ""]
+        "chaoperform a\n", "cat > f <<EOF\n", "x \\\ny\n", "    z\n", "EOF\n", "b  # c\n", ""]
 
 
 @pytest.mark.parametrize("page", PAGES, ids=lambda p: p.relative_to(REPO).as_posix())

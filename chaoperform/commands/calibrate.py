@@ -1,28 +1,39 @@
-"""Calibrate a figure's servos: zero offsets, directions and ranges, stored beside the figure.
+"""Calibrate a figure's servos: zero offsets, directions and ranges, in the figure's calibration overlay.
 
 1. Torque goes OFF on every servo: the figure goes limp, so support it (a marionette hangs from its stand).
-2. Pose the figure at its zero pose (every joint at angle 0 of its MJCF model, e.g. the marionette's T-pose)
-   and press Enter: each servo's present position becomes its zero_offset.
-3. Move every joint through its whole range, slowly, and press Enter when done. A live table shows each
-   servo's ticks and the extremes reached. Joints left unmoved keep the figure's limits.
+2. Zero, one of (--zero):
+   - pose (default): pose the figure at its zero pose (every joint at angle 0 of its MJCF model, e.g. the
+     marionette's T-pose) and press Enter: each servo's present position becomes its zero_offset, checked at
+     once (below); then move every joint through its whole range, slowly, and press Enter when done.
+   - middle: move every joint through its whole range and press Enter: the middle of each measured range
+     becomes its zero_offset, then checked.
+   A live table shows each servo's ticks and the extremes reached. Joints left unmoved keep the figure's
+   limits (with --zero middle they have no middle, which the check reports).
+3. Each zero is checked as soon as it is taken, and the result said per servo: it reads back within
+   READBACK_TICKS (the figure was held still), lies within --zero-tolerance degrees of the figure's own
+   zero_offset (the horn is mounted as the figure says), and the figure's limits around it stay inside the
+   servo's ticks. If any servo fails, fix it and press Enter to take the zeros again (q cancels).
 4. Directions: the figure's signs are kept, --flip NAME inverts one, and --detect-direction asks you to move
    each joint a little in its positive direction and reads the sign from that.
-The result, robots/NAME.calibration.toml (zero_offset, sign, lower, upper per servo, plus the raw ticks
-measured), is applied by every command that loads the figure. Limits only ever narrow: the stored range is
-the measured one within the figure's own limits (an earlier calibration is set aside while measuring, so a
-new one can widen what an old one narrowed; servos not named by --servos keep their earlier rows). The file
-is checked by loading the figure before it is kept; on any failure the earlier file is put back.
+The result, NAME.calibration.toml (zero_offset, sign, lower, upper per servo, plus the raw ticks measured),
+beside the figure or, for a bundled figure, in the user directory's robots/, is applied by every command that
+loads the figure. Limits only ever narrow: the stored range is the measured one within the figure's own
+limits (an earlier calibration is set aside while measuring, so a new one can widen what an old one
+narrowed; servos not named by --servos keep their earlier rows). The file is checked by loading the figure
+before it is kept; on any failure the earlier file is put back.
 
 Input comes from stdin, one line per step, so a calibration can also be scripted.
 
 Examples:
   chaoperform calibrate marionette --port /dev/ttyUSB0
   chaoperform calibrate marionette --port /dev/ttyUSB0 --servos r_el,l_el --detect-direction
+  chaoperform calibrate marionette --port /dev/ttyUSB0 --zero middle
 """
 
 from __future__ import annotations
 
 import argparse
+import json
 import math
 import queue
 import sys
@@ -30,9 +41,12 @@ import threading
 import time
 import tomllib
 import weakref
+from collections.abc import Callable, Iterator, Mapping
+from contextlib import contextmanager
 from dataclasses import dataclass
 from datetime import datetime, timezone
 from pathlib import Path
+from typing import Any, TextIO
 
 from rich.console import Console
 from rich.live import Live
@@ -41,9 +55,15 @@ from rich.table import Table
 from chaoperform.buses import open_bus
 from chaoperform.buses.base import BusError, BusTimeout, PortLost
 from chaoperform.errors import InputError
+from chaoperform.resources import calibration_path
 
 UNMOVED_RAD = 0.05        # a joint that moved less than this keeps the figure's limits
 DIRECTION_TICKS = 20      # the least movement that tells a direction
+READBACK_TICKS = 8        # a zero read again may differ by this much (the figure was held still)
+ZERO_TOLERANCE_DEG = 30.0  # default: how far a zero may lie from the figure's own zero_offset
+ZERO_MODES = ("pose", "middle")
+
+Rows = dict[str, dict[str, Any]]
 
 
 @dataclass
@@ -59,12 +79,24 @@ class Measure:
     def see(self, ticks: int) -> None:
         self.low, self.high = min(self.low, ticks), max(self.high, ticks)
 
+    def start(self, ticks: int) -> None:
+        self.zero = self.low = self.high = ticks
+
+    def degrees(self, ticks: float) -> float:
+        return ticks * 360.0 / self.ticks_per_rev
+
 
 def configure(parser: argparse.ArgumentParser) -> None:
     parser.add_argument("figure", help="figure name (robots/NAME.toml) or path")
     parser.add_argument("--port", help="serial port (default: the figure's)")
     parser.add_argument("--baud", type=int, help="baud rate (default: the figure's)")
     parser.add_argument("--servos", help="calibrate only these servos (comma-separated names); others are kept")
+    parser.add_argument("--zero", choices=ZERO_MODES, default="pose",
+                        help="pose: the present positions at the zero pose (default); middle: the middle of each "
+                             "measured range")
+    parser.add_argument("--zero-tolerance", type=float, default=ZERO_TOLERANCE_DEG, metavar="DEG",
+                        help=f"how far (degrees) a zero may lie from the figure's zero_offset "
+                             f"(default {ZERO_TOLERANCE_DEG:g})")
     parser.add_argument("--flip", action="append", default=[], metavar="NAME",
                         help="invert this servo's direction (repeatable)")
     parser.add_argument("--detect-direction", action="store_true",
@@ -74,13 +106,15 @@ def configure(parser: argparse.ArgumentParser) -> None:
 
 
 class Lines:
-    """stdin lines, read on a thread so the measuring loop can poll for Enter; one reader per stdin object."""
+    """stdin lines (or, with `keys`, single characters), read on a thread so a loop can poll for them; one
+    line reader per stdin object."""
 
     _readers: "weakref.WeakKeyDictionary[object, Lines]" = weakref.WeakKeyDictionary()
 
-    def __init__(self, stream) -> None:
+    def __init__(self, stream: TextIO, keys: bool = False) -> None:
         self._lines: queue.Queue[str | None] = queue.Queue()
-        threading.Thread(target=self._read, args=(stream,), daemon=True).start()
+        items = iter(lambda: stream.read(1), "") if keys else stream
+        threading.Thread(target=self._read, args=(items,), daemon=True).start()
 
     @classmethod
     def of_stdin(cls) -> "Lines":
@@ -88,26 +122,34 @@ class Lines:
             cls._readers[sys.stdin] = cls(sys.stdin)
         return cls._readers[sys.stdin]
 
-    def _read(self, stream) -> None:
-        for line in stream:
+    def _read(self, items) -> None:
+        for line in items:
             self._lines.put(line)
         self._lines.put(None)
 
+    def poll(self, timeout: float | None = 0.0) -> str | None:
+        """The next line, stripped, if one comes within `timeout` s (None: wait), else None; EOFError at the end."""
+        try:
+            line = self._lines.get(timeout=timeout) if timeout != 0.0 else self._lines.get_nowait()
+        except queue.Empty:
+            return None
+        if line is None:
+            self._lines.put(None)          # the end stays the end for the next caller
+            raise EOFError
+        return line.strip()
+
     def wait(self, prompt: str, console: Console) -> str:
         console.print(prompt)
-        line = self._lines.get()
-        if line is None:
-            raise InputError("stdin", None, "input ended before the calibration was finished")
-        return line.strip()
+        try:
+            return self.poll(None) or ""
+        except EOFError:
+            raise InputError("stdin", None, "input ended before the calibration was finished") from None
 
     def pending(self) -> bool:
         try:
-            line = self._lines.get_nowait()
-        except queue.Empty:
-            return False
-        if line is None:
-            raise InputError("stdin", None, "input ended before the calibration was finished")
-        return True
+            return self.poll() is not None
+        except EOFError:
+            raise InputError("stdin", None, "input ended before the calibration was finished") from None
 
 
 def _answers(bus, servo_id: int) -> bool:
@@ -127,8 +169,8 @@ def _table(measures: list[Measure], present: dict[int, int]) -> Table:
     for column in ("servo", "id", "ticks", "min", "max", "range (deg)"):
         table.add_column(column, justify="right")
     for m in measures:
-        span = (m.high - m.low) * 360.0 / m.ticks_per_rev
-        table.add_row(m.name, str(m.id), str(present.get(m.id, "-")), str(m.low), str(m.high), f"{span:.0f}")
+        table.add_row(m.name, str(m.id), str(present.get(m.id, "-")), str(m.low), str(m.high),
+                      f"{m.degrees(m.high - m.low):.0f}")
     return table
 
 
@@ -154,18 +196,86 @@ def _measure_ranges(bus, measures: list[Measure], lines: Lines, rate: float, con
         console.print(f"[yellow]{misses} read(s) failed while measuring and were skipped[/yellow]")
 
 
-def _detect_directions(bus, measures: list[Measure], lines: Lines, console: Console) -> None:
+def zero_problem(m: Measure, servo, tolerance_deg: float, readback: int | None) -> str | None:
+    """What is wrong with `m.zero` as the zero of `servo` (the figure's own entry), or None when it is good."""
+    if readback is not None and abs(readback - m.zero) > READBACK_TICKS:
+        return f"read back {readback - m.zero:+d} ticks from the zero just taken: hold the pose still"
+    off = m.degrees(m.zero - servo.zero_offset)
+    if abs(off) > tolerance_deg:
+        return (f"{off:+.1f} deg from the figure's zero_offset {servo.zero_offset}: is the horn mounted as the "
+                f"figure says? (--zero-tolerance {tolerance_deg:g})")
+    span = max(abs(servo.lower), abs(servo.upper)) * m.ticks_per_rev / (2 * math.pi)
+    if m.zero - span < -0.5 or m.zero + span > m.ticks_per_rev - 0.5:
+        return f"the limits [{servo.lower}, {servo.upper}] rad around it reach outside 0..{m.ticks_per_rev - 1} ticks"
+    return None
+
+
+def _check_zeros(figure, measures: list[Measure], tolerance_deg: float, readback: Mapping[int, int] | None,
+                 console: Console) -> bool:
+    """Say per servo whether its zero is good (see `zero_problem`); True when all are."""
+    good = True
     for m in measures:
+        servo = figure.servos[figure.index(m.name)]
+        problem = zero_problem(m, servo, tolerance_deg, None if readback is None else readback[m.id])
+        off = m.degrees(m.zero - servo.zero_offset)
+        if problem is None:
+            console.print(f"{m.name}: zero {m.zero} ticks ({off:+.1f} deg from the figure's), ok")
+        else:
+            console.print(f"[red]{m.name}: zero {m.zero} ticks: {problem}[/red]")
+            good = False
+    return good
+
+
+def _take_zeros(bus, figure, measures: list[Measure], args: argparse.Namespace, lines: Lines,
+                console: Console) -> bool:
+    """Zeros (and ranges) per `args.zero`, each checked as soon as it is taken; False when cancelled."""
+    if args.zero == "pose":
+        lines.wait("Pose the figure at its zero pose, then press Enter.", console)
+    while not _zeros_good(bus, figure, measures, args, lines, console):
+        if lines.wait("Fix what is said above, then press Enter to take the zeros again (q cancels).",
+                      console).lower() == "q":
+            return False
+    if args.zero == "pose":
+        _measure_ranges(bus, measures, lines, args.rate, console)
+    return True
+
+
+def _zeros_good(bus, figure, measures: list[Measure], args: argparse.Namespace, lines: Lines,
+                console: Console) -> bool:
+    """Take the zeros once (the present positions, or the middles of ranges measured now) and check them."""
+    ids = [m.id for m in measures]
+    present = _positions(bus, ids)
+    for m in measures:
+        m.start(present[m.id])
+    if args.zero == "pose":
+        return _check_zeros(figure, measures, args.zero_tolerance, _positions(bus, ids), console)
+    _measure_ranges(bus, measures, lines, args.rate, console)
+    unmoved = [m.name for m in measures if m.degrees(m.high - m.low) < math.degrees(UNMOVED_RAD)]
+    for m in measures:
+        m.zero = round((m.low + m.high) / 2)
+    good = _check_zeros(figure, measures, args.zero_tolerance, None, console)
+    if unmoved:
+        console.print(f"[red]not moved through a range, so no middle: {', '.join(unmoved)}[/red]")
+    return good and not unmoved
+
+
+def _detect_directions(bus, measures: list[Measure], middle: bool, lines: Lines, console: Console) -> None:
+    """Signs from a small positive move of each joint (from its zero, or with `middle` from where it is held)."""
+    for m in measures:
+        start = m.zero
+        if middle:
+            lines.wait(f"Hold [bold]{m.name}[/bold] (id {m.id}) still anywhere, press Enter.", console)
+            start = _positions(bus, [m.id])[m.id]
         lines.wait(f"Move [bold]{m.name}[/bold] (id {m.id}) a little in its positive direction, hold it, "
                    "press Enter.", console)
-        delta = _positions(bus, [m.id])[m.id] - m.zero
+        delta = _positions(bus, [m.id])[m.id] - start
         if abs(delta) < DIRECTION_TICKS:
             console.print(f"[yellow]{m.name}: moved only {delta} ticks; keeping sign {m.sign:+d}[/yellow]")
             continue
         m.sign = 1 if delta > 0 else -1
 
 
-def _rows(figure, measures: list[Measure]) -> dict[str, dict[str, object]]:
+def _rows(figure, measures: list[Measure]) -> Rows:
     """Calibration rows for the measured servos: zero_offset, sign, lower, upper."""
     rows = {}
     for m in measures:
@@ -179,37 +289,49 @@ def _rows(figure, measures: list[Measure]) -> dict[str, dict[str, object]]:
     return rows
 
 
-def _toml(figure, port: str, rows: dict[str, dict[str, object]], measures: list[Measure],
-          kept: dict[str, dict[str, object]]) -> str:
+def render(figure, command: str, comment: str, rows: Rows, measured: Rows) -> str:
+    """The calibration file's text: per servo its rows, then the raw ticks measured."""
     stamp = datetime.now(timezone.utc).strftime("%Y-%m-%d %H:%M UTC")
-    out = [f"# Calibration of figure {figure.name!r}, written by `chaoperform calibrate` on {stamp}.",
+    out = [f"# Calibration of figure {figure.name!r}, written by `chaoperform {command}` on {stamp}.",
            "# zero_offset: ticks at angle 0; sign: +1 when ticks grow with the angle; lower/upper: rad",
            "# (the measured range within the figure's own limits). [measured]: raw ticks seen.",
-           f'comment = "measured on {port}"', ""]
-    for name, row in {**kept, **rows}.items():
-        out.append(f"[servo.{name}]")
-        out += [f"{key} = {value}" for key, value in row.items()]
-        out.append("")
-    for m in measures:
-        out += [f"[measured.{m.name}]", f"zero_ticks = {m.zero}", f"min_ticks = {m.low}", f"max_ticks = {m.high}", ""]
+           f"comment = {json.dumps(comment)}", ""]
+    for section, table in (("servo", rows), ("measured", measured)):
+        for name, row in table.items():
+            out.append(f"[{section}.{name}]")
+            out += [f"{key} = {value}" for key, value in row.items()]
+            out.append("")
     return "\n".join(out)
 
 
-def _uncalibrated(name_or_path: str) -> tuple[object, Path, str | None]:
-    """The figure with its own values (limits and signs not narrowed by an earlier calibration), the
-    calibration path and that earlier calibration's text, which is set aside meanwhile."""
+@contextmanager
+def overlay(name_or_path: str) -> Iterator[tuple[Any, Path, Rows, Callable[[str], None]]]:
+    """Edit a figure's calibration overlay: yields the figure with its own values (limits and signs not narrowed
+    by the earlier calibration, which is set aside meanwhile), the overlay's path, the earlier file's tables and
+    `save(text)`, which writes the new overlay and checks that the figure loads with it (InputError if not).
+    Unless saved, the earlier file is put back on leaving."""
     from chaoperform.figure.definition import figure_path, load_figure
 
     toml = figure_path(name_or_path)
-    path = toml.with_name(f"{toml.stem}.calibration.toml")
+    path = calibration_path(toml)
     previous = path.read_text() if path.exists() else None
+    earlier = tomllib.loads(previous) if previous else {}
     if previous is not None:
         path.unlink()
+    saved = False
+
+    def save(text: str) -> None:
+        nonlocal saved
+        path.parent.mkdir(parents=True, exist_ok=True)
+        path.write_text(text)
+        load_figure(toml)
+        saved = True
+
     try:
-        return load_figure(toml), path, previous
-    except BaseException:
-        _restore(path, previous)
-        raise
+        yield load_figure(toml), path, earlier, save
+    finally:
+        if not saved:
+            _restore(path, previous)
 
 
 def _restore(path: Path, previous: str | None) -> None:
@@ -219,15 +341,7 @@ def _restore(path: Path, previous: str | None) -> None:
         path.write_text(previous)
 
 
-def _save(figure, path: Path, text: str) -> None:
-    """Write the calibration beside the figure; InputError if the figure does not load with it."""
-    from chaoperform.figure.definition import load_figure
-
-    path.write_text(text)
-    load_figure(figure.path)
-
-
-def _calibrate(args: argparse.Namespace, figure, kept: dict[str, dict[str, object]]) -> str | None:
+def _calibrate(args: argparse.Namespace, figure, earlier: Rows) -> str | None:
     """Measure on the bus; the calibration file's text, or None when cancelled."""
     names = [n.strip() for n in args.servos.split(",")] if args.servos else list(figure.names)
     for name in names + args.flip:
@@ -247,32 +361,29 @@ def _calibrate(args: argparse.Namespace, figure, kept: dict[str, dict[str, objec
             console.print("calibration cancelled")
             return None
         bus.set_torque(ids, False)
-        lines.wait("Pose the figure at its zero pose, then press Enter.", console)
-        zero = _positions(bus, ids)
-        for m in measures:
-            m.zero = m.low = m.high = zero[m.id]
-        _measure_ranges(bus, measures, lines, args.rate, console)
+        if not _take_zeros(bus, figure, measures, args, lines, console):
+            console.print("calibration cancelled")
+            return None
         if args.detect_direction:
-            _detect_directions(bus, measures, lines, console)
-    kept = {k: v for k, v in kept.items() if k not in names}
-    return _toml(figure, args.port or figure.bus.port, _rows(figure, measures), measures, kept)
+            _detect_directions(bus, measures, args.zero == "middle", lines, console)
+    kept = {k: v for k, v in earlier.get("servo", {}).items() if k not in names}
+    measured = {m.name: {"zero_ticks": m.zero, "min_ticks": m.low, "max_ticks": m.high} for m in measures}
+    measured = {**{k: v for k, v in earlier.get("measured", {}).items() if k not in names}, **measured}
+    return render(figure, "calibrate", f"measured on {args.port or figure.bus.port}",
+                  {**kept, **_rows(figure, measures)}, measured)
 
 
 def run(args: argparse.Namespace) -> int:
-    figure, path, previous = _uncalibrated(args.figure)
-    kept = dict(tomllib.loads(previous).get("servo", {})) if previous else {}
-    saved = False
-    try:
-        text = _calibrate(args, figure, kept)
+    if not 0 < args.zero_tolerance <= 180:
+        raise InputError("--zero-tolerance", None, f"{args.zero_tolerance:g} is not in (0, 180] degrees")
+    with overlay(args.figure) as (figure, path, earlier, save):
+        try:
+            text = _calibrate(args, figure, earlier)
+        except BusError as err:
+            print(f"chaoperform calibrate: {type(err).__name__}: {err}", file=sys.stderr)
+            return 1
         if text is None:
             return 1
-        _save(figure, path, text)
-        saved = True
-    except BusError as err:
-        print(f"chaoperform calibrate: {type(err).__name__}: {err}", file=sys.stderr)
-        return 1
-    finally:
-        if not saved:
-            _restore(path, previous)
+        save(text)
     Console(stderr=True).print(f"calibration written to {path}")
     return 0
