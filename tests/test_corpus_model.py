@@ -179,7 +179,8 @@ def test_joint_tables_are_distributions_and_bridges_follow_them(salsa):
     for _, _, _, p in rows:
         assert abs(p.sum() - 1.0) < 1e-9
     a, b = model.assign(feats[200]), model.assign(feats[1500])
-    found = model.bridge(a, b, 12)
+    start, end = feats[200], feats[1500]
+    found = next(model.bridges(a, b, 12, start, end, np.full(len(w), np.pi)), None)  # no per-joint bound
     assert found is not None
     states = found.states
     assert np.array_equal(states[0, model.order], a[model.order]) and np.array_equal(states[-1, model.order], b[model.order])

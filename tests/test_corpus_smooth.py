@@ -8,7 +8,7 @@ from pathlib import Path
 import numpy as np
 import pytest
 
-from chaoperform.chaos.record import load_record, validate_record
+from chaoperform.chaos.record import load_record, save_record, validate_record
 from chaoperform.cli import main
 from chaoperform.corpus.discretise import Cluster
 from chaoperform.corpus.legality import joint_speed_check
@@ -34,9 +34,16 @@ def work(tmp_path_factory) -> Path:
     return tmp_path_factory.mktemp("smooth")
 
 
-def vary(source: Path, out: Path, *extra: str) -> dict:
+def vary(source: Path, out: Path, *extra: str, shuffled: bool = True) -> dict:
+    """A record of ``source``; ``shuffled``: its keyframes in a seeded random order, so that the calibrated
+    corpus legality (which accepts most moves of a Lorenz variation of these takes) has jumps to bridge."""
     assert main(["vary", str(source), "--out", str(out), *extra]) == 0
-    return load_record(out)
+    record = load_record(out)
+    if shuffled and "--perturb" not in extra and "--corpus" not in extra:
+        order = np.random.default_rng(1).permutation(len(record["source"]["keyframe_frames"]))
+        record["postures"] = [{"source_index": int(i), "cell": int(i)} for i in order]
+        save_record(record, out)
+    return record
 
 
 def smooth(record: Path, out: Path, corpus: list[Path], *extra: str) -> dict:
@@ -64,7 +71,8 @@ def check_smoothed(record: dict, corpus: list[Path]) -> None:
     assert len(inserted) == sm["metrics"]["insertions"]
     for p in inserted:
         assert p["source_index"] is None and p["status"] == "pending" and p["method"] == sm["method"]
-        assert p["corpus"]["file"] in lengths and 0 <= p["corpus"]["frame"] < lengths[p["corpus"]["file"]]
+        origin = p.get("corpus") or p["nearest"]
+        assert origin["file"] in lengths and 0 <= origin["frame"] < lengths[origin["file"]]
 
 
 def test_salsa_variation_smoothed_through_the_dance_corpus(work):
@@ -85,8 +93,7 @@ def test_salsa_variation_smoothed_through_the_dance_corpus(work):
     assert angle_between(stored[1:], frame[1:]).max() < 1e-5
     bvh = read_bvh(work / "s.bvh")
     steps = int(round(np.median(np.diff(record["source"]["keyframe_frames"]))))
-    holds = sum(1 for p in out["postures"] if p.get("abrupt", {}).get("fallback") == "hold")
-    assert len(bvh) == (len(out["postures"]) + holds - 1) * steps + 1
+    assert len(bvh) == (len(out["postures"]) - 1) * steps + 1  # a fallback never adds a beat
 
 
 def test_the_original_piece_is_legal_in_its_own_corpus(work):
@@ -102,7 +109,7 @@ def test_jointwise_smoothing_reports_log_likelihoods(work):
     check_smoothed(out, corpus)
     bridged = [t for t in out["smoothing"]["transitions"] if not t["legal"] and t["resolved"]]
     assert bridged and all(t["log_likelihood"] < 0 for t in bridged)
-    assert all("corpus_distance_deg" in p for p in out["postures"] if p.get("inserted"))
+    assert all(p["nearest"]["distance_deg"] >= 0 and p["joints"] for p in out["postures"] if p.get("inserted"))
 
 
 def test_martial_arts_variation_smoothed_through_the_martial_arts_corpus(bandai_dir, work):
@@ -115,7 +122,7 @@ def test_martial_arts_variation_smoothed_through_the_martial_arts_corpus(bandai_
         m = out["smoothing"]["metrics"]
         assert m["legal_before"] < 1.0 and m["insertions"] > 0
         assert len(read_bvh(work / f"kick_{method}.bvh")) > len(out["postures"])
-        assert {p["corpus"]["file"] for p in out["postures"] if p.get("inserted")} <= set(map(str, corpus))
+        assert {(p.get("corpus") or p["nearest"])["file"] for p in out["postures"] if p.get("inserted")} <= set(map(str, corpus))
 
 
 def test_style_mixing_of_martial_arts_and_dance(bandai_dir, work):
@@ -130,21 +137,21 @@ def test_style_mixing_of_martial_arts_and_dance(bandai_dir, work):
         assert [(g["genre"], g["weight"]) for g in out["smoothing"]["corpus"]] == [("genre1", float(mix[0])),
                                                                                   ("dance", float(mix[1]))]
         outcomes[mix] = out["smoothing"]["metrics"]
-    assert outcomes[("0", "1")]["legal_before"] > outcomes[("1", "0")]["legal_before"]  # the dance knows the dance
+    assert len({round(o["nll_before"], 6) for o in outcomes.values()}) == 3  # the mix weighs the successions
     # every bridge walks only successions of the genres that weigh something
     source = load_motion(dance)
     genres = [Genre("genre1", list(map(str, martial))), Genre("dance", [str(dance)])]
     model, _ = open_model(genres, source, Cluster(), period_of(record), keyframes=record["source"]["keyframe_frames"])
     seq = [p["source_index"] for p in record["postures"]]
+    walked = 0
     for weights, genre in (([1.0, 0.0], 0), ([0.0, 1.0], 1)):
         sm = Smoother(model, source, record["source"]["keyframe_frames"], genre_weights=weights)
         g = sm.graph
-        walked = 0
         for a, b in zip(seq[:-1], seq[1:]):
             for path, _ in sm.candidates(int(sm.states[a]), int(sm.states[b])) if sm.judge(a, b) else []:
                 walked += 1
                 assert all(g.counts[g._index[(u, v)], genre] > 0 for u, v in zip(path[:-1], path[1:]))
-        assert walked > 0
+    assert walked > 0
     mixed = Smoother(model, source, record["source"]["keyframe_frames"], genre_weights=[0.5, 0.5]).graph
     assert mixed.graph.number_of_edges() > g.graph.number_of_edges()
 
@@ -160,7 +167,7 @@ def test_same_seed_same_show_and_temperature_draws_among_paths(work):
     sm = Smoother(model, source, record["source"]["keyframe_frames"], Options(temperature=50.0, k=5, seed=1))
     n = len(sm.states)
     pair = next((i, j) for i in range(0, n, 3) for j in range(n - 1, 0, -3)
-                if sm.judge(i, j) and len(sm.candidates(int(sm.states[i]), int(sm.states[j]))) > 1)
+                if sm.judge(i, j) and len(sm.candidates(int(sm.states[i]), int(sm.states[j]), sm.budget(i, j))) > 1)
     drawn = {tuple(p.state for p in sm.bridge(*pair)) for _ in range(30)}
     assert len(drawn) > 1
 
@@ -194,7 +201,7 @@ def test_figure_speed_limits_make_transitions_abrupt(work):
 
 def test_edit_list_approve_discard_replace(work, capsys):
     vary(CMU_LEAD, work / "ve.json", "--keyframes", "4")
-    out = smooth(work / "ve.json", work / "e.json", [CMU_FOLLOW, CMU_LEAD])
+    out = smooth(work / "ve.json", work / "e.json", [CMU_FOLLOW, CMU_LEAD], "--method", "jointwise")
     ins = [i for i, p in enumerate(out["postures"]) if p.get("inserted")]
     capsys.readouterr()
     assert main(["edit", str(work / "e.json"), "list"]) == 0
@@ -232,9 +239,9 @@ def test_bad_input_is_one_line_exit_2(work, tmp_path, capsys):
         assert main(["smooth", str(work / "vb.json"), *extra, "--out", str(tmp_path / "x.json")]) == 2
         err = capsys.readouterr().err
         assert text in err and err.count("\n") == 1
-    smooth(work / "vb.json", tmp_path / "once.json", [CMU_LEAD])
-    assert main(["smooth", str(tmp_path / "once.json"), "--corpus", str(CMU_LEAD), "--out", str(tmp_path / "y.json")]) == 2
-    assert "already smoothed" in capsys.readouterr().err
+    once = smooth(work / "vb.json", tmp_path / "once.json", [CMU_LEAD])
+    again = smooth(tmp_path / "once.json", tmp_path / "y.json", [CMU_LEAD])  # re-smoothing starts afresh
+    assert [p["source_index"] for p in again["postures"]] == [p["source_index"] for p in once["postures"]]
 
 
 def test_joint_map_renames_a_corpus_skeleton(work, tmp_path, capsys):

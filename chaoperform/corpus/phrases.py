@@ -122,6 +122,8 @@ def bridge(record: dict, at: int, smoother: Smoother, skeleton: Skeleton, with_t
     tr = smoother.transition(int(a), int(b), force=True)
     if tr.unresolved is not None:
         raise InputError("bridge", None, f"cannot bridge {at} -> {nxt}: {tr.unresolved}")
+    if not tr.postures:
+        raise InputError("bridge", None, f"{at} -> {nxt} is one corpus succession already: nothing to insert")
     entries = [inserted_entry(bp, None, skeleton, with_translations) for bp in tr.postures]
     postures[nxt:nxt] = entries
     postures[nxt + len(entries)].pop("abrupt", None)
