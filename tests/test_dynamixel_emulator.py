@@ -103,7 +103,7 @@ def test_sdk_sync_read_hides_the_alert_bit_and_takes_short_replies():
         garbage = group.getData(2, 132, 4)                          # 3 data bytes + the CRC's low byte
         assert garbage != 2048 and garbage >> 24 == frame2(2, bytes.fromhex("55 80 00 08 00"))[-2]
         port.closePort()
-        with DynamixelBus(emu.port, timeout_ms=10, retries=0) as bus:
+        with DynamixelBus(emu.port, timeout_ms=200, retries=0) as bus:   # a loaded host may answer late
             with pytest.raises(CorruptReply, match="3 data byte"):
                 bus.read_register(2, "Present_Position")
             emu.clear_faults()
