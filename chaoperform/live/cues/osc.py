@@ -41,11 +41,29 @@ MESSAGES_PER_PACKET = 64        # a bundle's messages beyond this are refused as
 Status = Callable[[], "tuple | None"]
 
 
+FIXED_SIZES = {"i": 4, "f": 4, "r": 4, "m": 4, "c": 4, "h": 8, "d": 8, "t": 8}
+
+
 def type_tags(message: OscMessage) -> str:
-    """The message's type tag string without the comma ("" for no arguments)."""
+    """The message's type tag string without the comma ("" for no arguments).
+
+    Raises ValueError when the arguments are cut short: python-osc decodes a missing float as 0.0.
+    """
     dgram = message.dgram
     _, index = osc_types.get_string(dgram, 0)
-    return osc_types.get_string(dgram, index)[0][1:] if dgram[index:] else ""
+    if not dgram[index:]:
+        return ""
+    tags, index = osc_types.get_string(dgram, index)
+    for tag in tags[1:]:
+        if tag in FIXED_SIZES:
+            index += FIXED_SIZES[tag]
+        elif tag in "sS":
+            index = osc_types.get_string(dgram, index)[1]
+        elif tag == "b":
+            index = osc_types.get_blob(dgram, index)[1]
+    if index > len(dgram):
+        raise ValueError(f"arguments cut short: {len(dgram)} of {index} bytes")
+    return tags[1:]
 
 
 def _describe(tags: str) -> str:
