@@ -9,9 +9,7 @@ from __future__ import annotations
 
 import json
 import math
-import os
 import socket
-import subprocess
 import sys
 import time
 from pathlib import Path
@@ -32,6 +30,7 @@ from chaoperform.live.cues.rules import WORD_LIMIT, CueRules, rules_for
 from chaoperform.live.log import read_records
 from chaoperform.show import TempoSpec, load_show
 from tests.conftest import PORT_DE_BRAS, REPO
+from tests.test_perform_cli import start
 from tests.test_perform_e2e import free_udp_port, goal_frames, wait_for, writes
 
 TEMPO = TempoSpec(60.0, "kpm", range=(20.0, 160.0))
@@ -327,12 +326,8 @@ def attacked(tmp_path_factory):
     records = lambda: read_records(log)                       # noqa: E731
     refused = lambda: [r for r in records() if r["type"] == "cue" and not r["accepted"]]   # noqa: E731
     with emulator:
-        proc = subprocess.Popen(
-            [sys.executable, "-m", "chaoperform", "perform", "shows/demo.toml", "--backend", "dynamixel",
-             "--port", emulator.port, "--osc-port", str(port), "--duration", "endless", "--no-preview",
-             "--log", str(log)],
-            cwd=REPO, stdout=subprocess.PIPE, stderr=subprocess.STDOUT, text=True,
-            env={**os.environ, "PYTHONUNBUFFERED": "1"})
+        proc = start("perform", "shows/demo.toml", "--backend", "dynamixel", "--port", emulator.port,
+                     "--osc-port", str(port), "--duration", "endless", "--no-preview", "--log", str(log))
         try:
             wait_for(lambda: any(r.get("event") == "run" for r in records()), 60, "the show to start")
             with socket.socket(socket.AF_INET, socket.SOCK_DGRAM) as sock:
