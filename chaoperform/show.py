@@ -126,6 +126,7 @@ class Show:
     osc: OscSpec
     midi: MidiSpec
     keys: bool = True
+    log_on_error: str = "continue"    # the log cannot be written mid-show: "continue" (loudly) or "stop"
 
     @property
     def name(self) -> str:
@@ -252,10 +253,11 @@ def load_show(path: str | Path) -> Show:
         path=path, title=show["title"], figure=show["figure"], duration=show["duration"],
         log=show["log"] or Path("out") / f"{stem}.log.jsonl",
         preview=None if preview is None else (Path(preview) if preview else Path("out") / f"{stem}.mp4"),
+        "log_on_error": (c.string(("continue", "stop")), "continue"),
         pieces=pieces, opening=opening, variation=_variation(c, top["variation"]),
         tempo=_tempo(c, top["tempo"]), bus=_bus(c, top["bus"]), control=_control(c, top["control"]),
         safety=_safety(c, top["safety"]), osc=_osc(c, top["osc"]), midi=_midi(c, top["midi"], pieces),
-        keys=show["keys"],
+        keys=show["keys"], log_on_error=show["log_on_error"],
     )
 
 

@@ -248,11 +248,16 @@ def test_arguments_cut_short_are_malformed_not_zero():
 
 
 def test_nested_bundles_and_timed_bundles_do_not_block_or_crash():
-    nested = datagram("/chaoperform/hold", [])
-    for _ in range(3000):    # deeper than Python's recursion limit
-        nested = b"#bundle\0" + b"\0" * 7 + b"\1" + len(nested).to_bytes(4, "big") + nested
-    cues, refusals, _ = dispatch(nested)
-    assert not cues and "malformed OSC packet" in refusals[0].reason
+    def nest(data: bytes, depth: int) -> bytes:
+        for _ in range(depth):
+            data = b"#bundle\0" + b"\0" * 7 + b"\1" + len(data).to_bytes(4, "big") + data
+        return data
+
+    hold = datagram("/chaoperform/hold", [])
+    cues, refusals, _ = dispatch(nest(hold, 3000))       # deeper than Python's recursion limit
+    assert not cues and [r.reason for r in refusals] == ["datagram of 60024 bytes (at most 1024)"]
+    cues, refusals, _ = dispatch(nest(hold, 50))
+    assert [c.name for c in cues] == ["hold"] and not refusals
     future = (2**32 - 1).to_bytes(4, "big") + b"\0\0\0\0"      # a time tag in 2036: acted on now, not waited for
     message = datagram("/chaoperform/hold", [])
     started = time.monotonic()
@@ -300,7 +305,8 @@ ATTACKS: list[tuple[str, str, list[tuple[str, object]] | bytes, str]] = [
     ("tempo/fader", "/chaoperform/tempo/fader", [("d", 1e308)], "outside 0..1"),
     ("perturb", "/chaoperform/perturb", [("f", 1000.0)], "beyond ±"),
     ("piece", "/chaoperform/piece", [("s", "../../etc")], "no piece '../../etc'"),
-    ("piece", "/chaoperform/piece", [("s", "x" * 10_000)], "10000 characters"),
+    ("piece", "/chaoperform/piece", [("s", "x" * 200)], "200 characters"),
+    ("osc", "/chaoperform/piece", [("s", "x" * 10_000)], "bytes (at most 1024)"),
     ("/chaoperform/nope", "/chaoperform/nope", [("f", 1.0)], "unknown OSC address"),
     ("/chaoperform/*", "/chaoperform/*", [], "unknown OSC address"),
     ("/elsewhere/stop", "/elsewhere/stop", [], "unknown OSC address"),

@@ -3,6 +3,8 @@
 from __future__ import annotations
 
 import json
+import os
+import signal
 import threading
 import time
 from dataclasses import replace
@@ -12,6 +14,7 @@ import pytest
 
 from chaoperform.buses import open_bus
 from chaoperform.buses.base import ServoState
+from chaoperform.buses.record import RecordBus
 from chaoperform.figure.definition import load_figure
 from chaoperform.figure.gate import SafeSetpoint, SafetyGate
 from chaoperform.live.busworker import BusWorker
@@ -22,7 +25,8 @@ from chaoperform.live.log import ShowLog, read_log
 from chaoperform.live.lookahead import Lookahead
 from chaoperform.live.monitor import Monitor
 from chaoperform.live.piece import PieceSource
-from chaoperform.live.runtime import Runtime, Settings
+from chaoperform.live.outcome import ExitCode
+from chaoperform.live.runtime import START_OUTSIDE_MAX, Runtime, Settings, StartRefused
 from chaoperform.show import load_show
 from tests.conftest import REPO
 
@@ -37,17 +41,22 @@ def demo():
     return load_show(REPO / "shows" / "demo.toml")
 
 
-def perform(figure, demo, tmp_path, settings: Settings, operator=None, backend: str = "record"):
-    """Run the demo piece (twice, as pieces "port_de_bras" and "encore") on a dry-run record bus or the
-    simulated figure; `operator(runtime, board)` runs beside the loop."""
+def perform(figure, demo, tmp_path, settings: Settings, operator=None, backend: str = "record", initial=None):
+    """Run the demo piece (twice, as pieces "port_de_bras" and "encore") on a dry-run record bus (whose servos
+    start at `initial` ticks, default the safe pose) or the simulated figure; `operator(runtime, board)` runs
+    beside the loop."""
     spec = demo.pieces["port_de_bras"]
     pieces = {"port_de_bras": PieceSource(spec, demo.variation, figure),
               "encore": PieceSource(replace(spec, name="encore"), demo.variation, figure)}
     lookahead = Lookahead(pieces, "port_de_bras", 6)
     lookahead.start()
     board = CueBoard()
-    bus = (open_bus("record", figure, path=str(tmp_path / "bus.jsonl")) if backend == "record"
-           else open_bus("sim", figure))
+    if initial is not None:
+        bus = RecordBus(None, tmp_path / "bus.jsonl", initial=initial)
+        bus.open()
+    else:
+        bus = (open_bus("record", figure, path=str(tmp_path / "bus.jsonl")) if backend == "record"
+               else open_bus("sim", figure))
     log = ShowLog(tmp_path / "show.jsonl", {"figure": figure.name, "servos": list(figure.names),
                                             "rate_hz": settings.rate_hz})
     gate = SafetyGate(figure, rate_hz=settings.rate_hz)
@@ -81,25 +90,32 @@ def wait_phase(runtime, phase: str, timeout: float = 10.0) -> None:
 
 def test_duration_ends_in_the_safe_state(figure, demo, tmp_path):
     runtime, summary, bus_log, records = perform(figure, demo, tmp_path, Settings(duration=1.5, safe_pose_speed=0.6, realtime=False))
-    assert summary.stop_reason == "duration"
+    assert summary.stop_reason == "duration" and summary.exit_code == ExitCode.END
     assert summary.stop_latency_ticks is not None and summary.stop_latency_ticks <= 2.0
     assert summary.lateness["ticks"] > 150
     ops = [r["op"] for r in bus_log]
     first_torque = ops.index("set_torque")
     # goals := present before torque on; every later goal after it
-    assert ops[:first_torque] == ["open", "read_state", "write_goals"]
+    assert [op for op in ops[:first_torque] if op in ("read_state", "write_goals")] == ["read_state", "write_goals"]
     goals = [r["goals"] for r in bus_log if r["op"] == "write_goals"]
     safe = {str(s.id): int(t) for s, t in zip(figure.servos, figure.to_ticks(figure.safe_pose))}
     assert all(abs(goals[-1][k] - v) <= 2 for k, v in safe.items())
     last = [r for r in bus_log if r["op"] == "set_torque"][-1]
-    assert last["enabled"] is False and set(last["ids"]) == {s.id for s in figure.servos if s.on_stop == "torque_off"}
+    torque_off = {s.id for s in figure.servos if s.on_stop == "torque_off"}
+    assert last["enabled"] is False and set(last["ids"]) == torque_off
+    # the read-back came after the release, and the summary reports what it confirmed
+    assert ops.index("read_torque", bus_log.index(last)) > bus_log.index(last)
+    assert summary.final_state == {str(s.id): "torque off" if s.id in torque_off else "holding" for s in figure.servos}
+    assert summary.final_note == "confirmed by a read-back of every servo"
     phases = [r["event"] for r in records if r["type"] == "event"]
     for phase in ("soft_start", "run", "stop_requested", "braking", "safe_pose", "settle", "stopped", "safe_state"):
         assert phase in phases
     assert phases.index("braking") < phases.index("safe_pose") < phases.index("stopped")
     # every setpoint was logged, and they step within the speed limits
-    angles = np.array([r["angles"] for r in records if r["type"] == "setpoint"])
-    assert summary.lateness["ticks"] - 2 <= len(angles) <= summary.lateness["ticks"]
+    setpoints = [r for r in records if r["type"] == "setpoint"]
+    angles = np.array([r["angles"] for r in setpoints])
+    assert np.all(np.diff([r["tick"] for r in setpoints]) == 1)   # one per tick until the servos were released
+    assert len(angles) <= summary.lateness["ticks"]
     assert np.all(np.abs(np.diff(angles, axis=0)) <= figure.max_speed * 0.02 + 1e-6)
 
 
@@ -112,7 +128,7 @@ def test_stop_rearm_and_final_stop(figure, demo, tmp_path):
         board.post(Cue("rearm", source="osc test"))
         wait_phase(runtime, "run")
         time.sleep(0.3)
-        board.request_stop(Cue("stop", source="signal SIGTERM"))   # final: no rearm after a signal
+        os.kill(os.getpid(), signal.SIGTERM)   # the runtime's own handler: final, no rearm after a signal
         wait_phase(runtime, "stopped")
         board.post(Cue("rearm", source="osc test"))
 
@@ -120,7 +136,7 @@ def test_stop_rearm_and_final_stop(figure, demo, tmp_path):
         figure, demo, tmp_path, Settings(safe_pose_speed=0.6, soft_start_speed=0.6, realtime=False, rearm_window=3.0), operator)
     events = [r["event"] for r in records if r["type"] == "event"]
     assert events.count("soft_start") == 2 and events.count("safe_state") == 2 and "rearm" in events
-    assert summary.stop_reason == "signal SIGTERM"
+    assert summary.stop_reason == "signal SIGTERM" and summary.exit_code == ExitCode.STOPPED
     rearms = [r for r in records if r["type"] == "cue" and r["cue"] == "rearm"]
     assert rearms[0]["accepted"] and (len(rearms) == 1 or not rearms[1]["accepted"])
     # re-arming put goals at the present position before torque came back on
@@ -253,3 +269,46 @@ def test_stale_command_hold(figure, tmp_path):
     assert worker.stale_events == 1
     worker.close()
     bus.close()
+
+
+def outside_start(figure, joint: str, beyond: float) -> tuple[int, dict[int, int], float]:
+    """(index, initial ticks of every servo, start angle as the servo reports it): the safe pose with `joint`
+    `beyond` rad past its gate's lower limit (a collision-free posture for r_el)."""
+    gate = SafetyGate(figure)
+    start = np.clip(np.array(figure.safe_pose, dtype=float), gate.lower, gate.upper)
+    i = figure.index(joint)
+    start[i] = gate.lower[i] - beyond
+    ticks = figure.to_ticks(start)
+    return i, {int(s.id): int(t) for s, t in zip(figure.servos, ticks)}, float(figure.from_ticks(ticks)[i])
+
+
+def test_soft_start_brings_a_servo_from_outside_its_limits(figure, demo, tmp_path):
+    i, initial, start = outside_start(figure, "r_el", 0.4)
+    settings = Settings(duration=0.5, soft_start_speed=0.5, safe_pose_speed=0.6, realtime=False)
+    runtime, summary, bus_log, records = perform(figure, demo, tmp_path, settings, initial=initial)
+    sid = str(figure.servos[i].id)
+    goals = [r["goals"][sid] for r in bus_log if r["op"] == "write_goals"]
+    assert goals[0] == initial[int(sid)], "the goal at torque-on is not where the servo is"
+    ops = [r["op"] for r in bus_log]
+    assert ops.index("write_goals") < ops.index("set_torque")
+    soft = [r for r in records if r["type"] == "setpoint" and r["phase"] == "soft_start"]
+    angles = np.array([r["angles"][i] for r in soft])
+    lower = runtime.gate.lower[i]
+    # back in at soft-start speed, never further out, and inside from then on
+    assert angles[0] == pytest.approx(start, abs=1e-6)
+    assert np.all(np.diff(angles) >= -1e-9) and angles.min() >= start - 1e-6
+    steps = np.abs(np.diff(angles))
+    allowed = settings.soft_start_speed * figure.max_speed[i] * np.diff([r["t"] for r in soft])
+    assert np.all(steps <= allowed * 1.01 + 1e-6)
+    inside = int(np.argmax(angles >= lower - 1e-9))
+    later = np.array([r["angles"][i] for r in records if r["type"] == "setpoint"])[inside:]
+    assert angles[inside] >= lower - 1e-9 and np.all(later >= lower - 1e-9)
+    assert runtime.gate.counts["limit"] >= 1
+
+
+def test_start_refused_far_outside_the_limits(figure, demo, tmp_path):
+    i, initial, _ = outside_start(figure, "r_el", START_OUTSIDE_MAX + 0.2)
+    with pytest.raises(StartRefused, match=rf"servo {figure.servos[i].id} \(r_el\) is at .* outside its limits"):
+        perform(figure, demo, tmp_path, Settings(duration=0.5, realtime=False), initial=initial)
+    ops = [json.loads(line)["op"] for line in (tmp_path / "bus.jsonl").read_text().splitlines()]
+    assert "set_torque" not in ops and "write_goals" not in ops

@@ -15,7 +15,8 @@ import pytest
 
 from chaoperform.buses.emulators.pty import Fault
 from tests.conftest import REPO
-from tests.test_perform_e2e import event_time, log_records, wait_for
+from chaoperform.live.outcome import ExitCode
+from tests.test_perform_e2e import event_time, log_records, patience, wait_for
 
 ENV = {**os.environ, "PYTHONUNBUFFERED": "1"}
 
@@ -36,7 +37,7 @@ def sigterm_show(tmp_path_factory):
         wait_for(lambda: event_time(log_records(log), "run") is not None, 40, "the show to start")
         time.sleep(3.0)
         proc.send_signal(signal.SIGTERM)
-        out, _ = proc.communicate(timeout=40)
+        out, _ = proc.communicate(timeout=40 * patience())
     finally:
         if proc.poll() is None:
             proc.kill()
@@ -45,7 +46,7 @@ def sigterm_show(tmp_path_factory):
 
 
 def test_sigterm_runs_the_stop_sequence_and_exits(sigterm_show):
-    assert sigterm_show["rc"] == 0, sigterm_show["out"]
+    assert sigterm_show["rc"] == ExitCode.STOPPED, sigterm_show["out"]
     records = sigterm_show["records"]
     stop = next(r for r in records if r.get("event") == "stop_requested")
     assert stop["reason"] == "signal SIGTERM"
@@ -66,7 +67,7 @@ def test_replay_plays_the_log_through_the_gate(sigterm_show):
     replay_log = sigterm_show["tmp"] / "replay.jsonl"
     proc = subprocess.run([sys.executable, "-m", "chaoperform", "replay", str(sigterm_show["log"]), "--log",
                            str(replay_log), "--no-preview"], cwd=REPO, env=ENV, capture_output=True, text=True,
-                          timeout=90)
+                          timeout=90 * patience())
     assert proc.returncode == 0, proc.stdout + proc.stderr
     original = [r for r in sigterm_show["records"] if r["type"] == "setpoint" and r["phase"] == "run"]
     replayed = [r for r in log_records(replay_log) if r["type"] == "setpoint" and r["phase"] == "run"]
@@ -82,7 +83,7 @@ def test_replay_rejects_a_non_log(tmp_path):
     bad = tmp_path / "bad.jsonl"
     bad.write_text('{"type": "setpoint"}\n')
     proc = subprocess.run([sys.executable, "-m", "chaoperform", "replay", str(bad)], cwd=REPO, env=ENV,
-                          capture_output=True, text=True, timeout=60)
+                          capture_output=True, text=True, timeout=60 * patience())
     assert proc.returncode == 2 and "not a show log" in proc.stderr and "Traceback" not in proc.stderr
 
 
@@ -104,7 +105,7 @@ def test_bus_fault_mid_show_takes_the_stop_path(tmp_path):
             wait_for(lambda: event_time(log_records(log), "run") is not None, 40, "the show to start")
             time.sleep(1.0)
             emulator.inject(Fault("drop", 7))          # servo 7 stops answering: its state reads time out
-            out, _ = proc.communicate(timeout=40)
+            out, _ = proc.communicate(timeout=40 * patience())
         finally:
             if proc.poll() is None:
                 proc.kill()
@@ -113,7 +114,7 @@ def test_bus_fault_mid_show_takes_the_stop_path(tmp_path):
     # whichever notices first: the monitor (no fresh status from servo 7) or the bus worker (reads time out)
     stop = next(r for r in records if r.get("event") == "stop_requested")
     assert stop["reason"].startswith(("fault: BusTimeout", "monitor: no servo status"))
-    assert any(r.get("event") == "bus_fault" for r in records) and proc.returncode == 1, out
+    assert any(r.get("event") == "bus_fault" for r in records) and proc.returncode == ExitCode.PROTECTIVE, out
     assert any(r.get("event") == "safe_state" for r in records)
     # the emulator saw the figure brought to its safe pose after the fault (sync writes need no reply)
     events = [json.loads(line) for line in record.read_text().splitlines()]

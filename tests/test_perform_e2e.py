@@ -18,6 +18,7 @@ import pytest
 from pythonosc.udp_client import SimpleUDPClient
 
 from chaoperform.live.log import read_records
+from chaoperform.live.outcome import ExitCode
 from tests.conftest import REPO
 
 TEMPO_AFTER, TEMPO_SLOW = 150.0, 40.0
@@ -29,8 +30,15 @@ def free_udp_port() -> int:
         return s.getsockname()[1]
 
 
+def patience() -> float:
+    """How much longer than on an idle machine to wait: CHAOPERFORM_TEST_PATIENCE (default 3), more under load."""
+    load = os.getloadavg()[0] / (os.cpu_count() or 1)
+    return float(os.environ.get("CHAOPERFORM_TEST_PATIENCE", "3")) * max(1.0, load)
+
+
 def wait_for(predicate, timeout: float, what: str):
-    deadline = time.monotonic() + timeout
+    """Poll `predicate` until it is truthy; `timeout` (idle-machine seconds) is scaled by patience()."""
+    deadline = time.monotonic() + timeout * patience()
     while time.monotonic() < deadline:
         value = predicate()
         if value:
@@ -97,7 +105,7 @@ def performance(tmp_path_factory):
                      "keyframe 2 after the original cue")
             time.sleep(1.8)
             send("/chaoperform/stop")
-            out, _ = proc.communicate(timeout=30)
+            out, _ = proc.communicate(timeout=30 * patience())
         finally:
             if proc.poll() is None:
                 proc.kill()
@@ -124,8 +132,8 @@ def goal_frames(record, ids) -> tuple[np.ndarray, np.ndarray]:
     return np.array(times), np.array(rows)
 
 
-def test_exits_cleanly(performance):
-    assert performance["rc"] == 0, performance["out"]
+def test_exits_as_stopped_by_the_operator(performance):
+    assert performance["rc"] == ExitCode.STOPPED, performance["out"]
     assert "summary" in performance["out"]
 
 

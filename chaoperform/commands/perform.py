@@ -37,6 +37,7 @@ from chaoperform.live.cues.osc import OscInput
 from chaoperform.live.cues.rules import rules_for
 from chaoperform.live.driver import PieceDriver
 from chaoperform.live.lookahead import Lookahead
+from chaoperform.live.outcome import EXIT_CODES_HELP
 from chaoperform.live.runtime import Settings
 from chaoperform.live.session import Session, run_session
 from chaoperform.outputs import check_target
@@ -44,6 +45,7 @@ from chaoperform.show import BACKENDS, Show, load_show, variation_errors
 
 
 def configure(parser: argparse.ArgumentParser) -> None:
+    parser.epilog = EXIT_CODES_HELP
     parser.add_argument("show", help="show file, e.g. shows/demo.toml")
     add_overrides(parser)
     parser.add_argument("--duration", type=_duration, metavar="SECONDS",
@@ -94,7 +96,7 @@ def settings_for(show: Show, figure) -> Settings:
         rate_hz=c.rate_hz, spin_us=c.spin_us, realtime=c.realtime, state_every=c.state_every,
         soft_start_speed=s.soft_start_speed, safe_pose_speed=s.safe_pose_speed, derate_tempo=s.derate_tempo,
         rearm_window=s.rearm_window, stale_timeout=s.stale_timeout or figure.safety.stale_timeout,
-        duration=show.duration, thresholds=dict(s.thresholds),
+        duration=show.duration, thresholds=dict(s.thresholds), log_on_error=show.log_on_error,
     )
 
 

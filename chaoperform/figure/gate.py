@@ -3,7 +3,8 @@
 Every setpoint is checked in the figure's MuJoCo model with one `mj_kinematics` + `mj_collision` pass: joint
 limits shrunk by `figure.safety.joint_margin`, and self-collision between non-excluded geoms with
 `figure.safety.clearance` of clearance (set as `geom_gap`, so near misses are listed as contacts without
-changing physics). Policy, in order: refuse non-finite input (hold); project onto the limits; clamp the step
+changing physics). Policy, in order: refuse non-finite input (hold); project onto the limits (a joint that
+a `reset` found outside them may only move back towards them); clamp the step
 from the last safe setpoint to what the servo speeds allow in one control period; if the result still
 collides, hold the last safe setpoint and ask the planner to re-plan towards the next safe keyframe. Every
 correction is an `Intervention`, counted in `counts` and logged. Only the gate creates `SafeSetpoint`s, and
@@ -212,15 +213,20 @@ class SafetyGate:
         return self._last
 
     def reset(self, angles, t: float | None = None) -> SafeSetpoint:
-        """Restart from a known posture (e.g. positions read from the bus), projected onto the limits.
+        """Restart from a known posture (e.g. positions read from the bus), as it is.
 
-        A present posture that collides is still accepted (it is where the figure is); the gate then only
-        lets through setpoints that are collision-free.
+        The present posture is where the figure is, so it is not projected onto the limits (that would be a
+        jump): a joint outside them is recorded as a "limit" intervention, and `filter` then lets it move only
+        back towards its limits, within the speed limit. A present posture that collides is accepted too;
+        the gate then only lets through setpoints that are collision-free.
         """
-        a = np.asarray(angles, dtype=float)
+        a = np.array(angles, dtype=float)
         if a.shape != self.lower.shape or not np.all(np.isfinite(a)):
             raise ValueError(f"reset needs {len(self.names)} finite joint angles")
-        a = np.clip(a, self.lower, self.upper)
+        outside = np.flatnonzero((a < self.lower) | (a > self.upper))
+        if outside.size:
+            self._record(Intervention(t, "limit", tuple(self.names[i] for i in outside),
+                                      detail="reset outside the limits: only moves back towards them are let through"))
         if self.colliding(a):
             self._record(Intervention(t, "collision", geoms=_pairs(self.contacts()),
                                       detail="reset into a colliding posture"))
@@ -237,9 +243,10 @@ class SafetyGate:
                                               replan=True))
         kinds: list[str] = []
         joints: set[int] = set()
-        out = (a < self.lower) | (a > self.upper)
+        lower, upper = np.minimum(self.lower, last), np.maximum(self.upper, last)   # outside: only back in
+        out = (a < lower) | (a > upper)
         if out.any():
-            a = np.minimum(np.maximum(a, self.lower), self.upper)
+            a = np.minimum(np.maximum(a, lower), upper)
             kinds.append("limit")
             joints.update(np.flatnonzero(out))
         max_step = self.max_speed * (self._elapsed(t) * (1.0 + 1e-9))

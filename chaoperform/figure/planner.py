@@ -223,9 +223,11 @@ class Planner:
         """Move (q, v) to the curve point y (velocity yd) within max_speed, max_accel and the joint limits.
 
         A joint that can reach y this tick within its limits lands on it exactly; a lagging one approaches
-        no faster than it can still brake, relative to the curve and before the joint limits.
+        no faster than it can still brake, relative to the curve and before the joint limits. A joint that
+        `reset` put outside its limits may only move back towards them (the gate's rule), never jump in.
         """
-        q, lo, hi, vmax = self.q, self.lower, self.upper, self.max_speed
+        q, vmax = self.q, self.max_speed
+        lo, hi = np.minimum(self.lower, q), np.maximum(self.upper, q)
         adt = self.max_accel * dt
         y = np.minimum(np.maximum(y, lo), hi)
         track = (y - q) / dt

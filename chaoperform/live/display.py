@@ -2,7 +2,8 @@
 
 The live view is rebuilt four times a second on rich's own refresh thread from the runtime's plain fields:
 phase and clock, tick lateness, what the figure is heading for (keyframe, cell, or an inserted posture),
-tempo and planner mode, per-servo temperature/load/errors, gate interventions and the cue log.
+tempo and planner mode, per-servo temperature/load/errors, gate interventions and the cue log. A show log
+that can no longer be written is the first line, in red, from the moment it fails.
 """
 
 from __future__ import annotations
@@ -56,7 +57,12 @@ class LiveStatus:
         gate = Text(f"gate interventions: {dict(r.gate.counts) or 'none'}   monitor: {r.monitor.level} "
                     f"{'; '.join(r.monitor.reasons[:2])}   bus errors {r.worker.errors}  superseded {r.worker.superseded}  "
                     f"stale holds {r.worker.stale_events}" + (f"   FAULT {r.fault}" if r.fault else ""))
-        return Group(head, where, gate, self._servos(), self._cues(), Text("inputs: " + " | ".join(self.inputs), "dim"))
+        lines = [head, where, gate, self._servos(), self._cues(), Text("inputs: " + " | ".join(self.inputs), "dim")]
+        if r.log.error is not None:
+            lines.insert(0, Text(f"SHOW LOG LOST: cannot write {r.log.path} ({r.log.error})"
+                                 f"{' - stopping' if r.s.log_on_error == 'stop' else ' - the show goes on unlogged'}",
+                                 "bold white on red"))
+        return Group(*lines)
 
     def _servos(self) -> Table:
         r = self.runtime
@@ -106,9 +112,10 @@ def summary_table(summary: Summary, title: str, log_path: str, preview: str) -> 
         ("stop", f"{summary.stop_reason or '-'}; first stop-sequence write "
                  + ("-" if summary.stop_latency_ticks is None else f"{summary.stop_latency_ticks:.2f} ticks")
                  + " after the request"),
-        ("final state", _final(summary.final_state)),
+        ("final state", _final(summary.final_state) + f" ({summary.final_note})"),
+        ("log", log_path + (f": LOST ({summary.log_error}), the log is incomplete" if summary.log_error else "")),
+        ("exit", f"{summary.exit_code} ({summary.outcome})"),
         ("cpu", f"{summary.cpu_fraction:.0%} of one core (whole process); {summary.realtime}"),
-        ("log", log_path),
         ("preview", preview),
     ]
     for key, value in rows:
@@ -117,14 +124,11 @@ def summary_table(summary: Summary, title: str, log_path: str, preview: str) -> 
 
 
 def _final(final: dict[str, str]) -> str:
-    off = [k for k, v in final.items() if v == "torque off"]
-    hold = [k for k, v in final.items() if v == "hold"]
-    parts = []
-    if hold:
-        parts.append(f"holding the safe pose: ids {','.join(hold)}")
-    if off:
-        parts.append(f"torque off: ids {','.join(off)}")
-    return "; ".join(parts)
+    """Servo ids grouped by what the torque read-back confirmed, e.g. "torque off: ids 1,2; holding: ids 3"."""
+    groups: dict[str, list[str]] = {}
+    for sid, state in final.items():
+        groups.setdefault(state, []).append(sid)
+    return "; ".join(f"{state}: ids {','.join(ids)}" for state, ids in groups.items()) or "-"
 
 
 def print_summary(summary: Summary, title: str, log_path: str, preview: str) -> None:

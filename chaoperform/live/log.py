@@ -3,7 +3,9 @@
 Format `chaoperform.showlog/1`: the first line is a header (figure, servo names and ids, rate), then one
 object per line with `type` and `t` (seconds since the show's clock started). Lines are written by a writer
 thread and flushed one by one, so a crash loses at most what was still queued; the control loop only
-enqueues a tuple (no JSON work on the tick). `read_log` validates a log for `chaoperform replay`.
+enqueues a tuple (no JSON work on the tick). A header that cannot be written is an InputError (nothing has
+moved yet); a later write error (a full disk) is kept in `error` for the runtime to show, and the writer
+goes on draining the queue without writing. `read_log` validates a log for `chaoperform replay`.
 """
 
 from __future__ import annotations
@@ -36,7 +38,11 @@ class ShowLog:
             raise InputError(self.path, None, f"cannot write the show log: {err.strerror}") from None
         self._queue: queue.SimpleQueue = queue.SimpleQueue()
         self.lines = 0
+        self.error: str | None = None      # why the log stopped being written (set once, by the writer)
         self._write({"type": "header", "format": FORMAT, **header})
+        if self.error is not None:
+            self._close_file()
+            raise InputError(self.path, None, f"cannot write the show log: {self.error}")
         self._thread = threading.Thread(target=self._run, name="showlog", daemon=True)
         self._thread.start()
 
@@ -50,7 +56,13 @@ class ShowLog:
     def close(self) -> None:
         self._queue.put(_DONE)
         self._thread.join()
-        self._file.close()
+        self._close_file()
+
+    def _close_file(self) -> None:
+        try:
+            self._file.close()
+        except OSError as err:          # the buffered tail could not be written either
+            self.error = self.error or _reason(err)
 
     # --- writer thread -----------------------------------------------------------------------------
     def _run(self) -> None:
@@ -65,9 +77,19 @@ class ShowLog:
             self._write(line)
 
     def _write(self, line: dict[str, Any]) -> None:
-        self._file.write(json.dumps(line, default=_plain) + "\n")
-        self._file.flush()
+        if self.error is not None:
+            return
+        try:
+            self._file.write(json.dumps(line, default=_plain) + "\n")
+            self._file.flush()
+        except OSError as err:
+            self.error = _reason(err)
+            return
         self.lines += 1
+
+
+def _reason(err: OSError) -> str:
+    return err.strerror or str(err)
 
 
 def _plain(value: Any) -> Any:

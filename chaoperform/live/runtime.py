@@ -9,14 +9,21 @@ soft_start reads the present positions, turns torque on and ramps to the driver'
 of each servo's max speed. run samples the driver (planner fed by the look-ahead, or a replayed log).
 braking decelerates every joint from its present velocity within its max acceleration; safe_pose ramps to
 the figure's safe pose; settle waits (bounded) until the servos report they are there; then servos whose
-figure entry says on_stop = "torque_off" lose torque, the others hold. A stopped show exits, or waits
-`rearm_window` seconds for a rearm cue (not after a signal or a fault). Every setpoint of every phase goes
-through the one SafetyGate, and only its SafeSetpoints reach the bus worker.
+figure entry says on_stop = "torque_off" lose torque, the others hold, and Torque Enable is read back from
+every servo: the safe_state event and the summary say per servo what was confirmed, and what could not be
+(a lost port: the servos may still hold torque). A stopped show exits, or waits `rearm_window` seconds for
+a rearm cue (only after an operator's stop). Every setpoint of every phase goes through the one SafetyGate,
+and only its SafeSetpoints reach the bus worker.
+
+A servo found outside the figure's limits at start is torqued on where it is (goal = its real position)
+and brought inside by the soft-start ramp (the gate lets it move only towards its limits); one more than
+START_OUTSIDE_MAX rad outside refuses the start (StartRefused) before any torque is on.
 """
 
 from __future__ import annotations
 
 import signal
+import sys
 import threading
 import time
 from collections import deque
@@ -33,14 +40,19 @@ from chaoperform.live.clock import RT_PRIORITY, Pacer, leave_realtime, make_real
 from chaoperform.live.cues.base import Cue, CueBoard
 from chaoperform.live.log import ShowLog
 from chaoperform.live.monitor import Monitor
+from chaoperform.live.outcome import ExitCode, StopKind
 
 SETTLE_TOLERANCE = 0.05     # rad: the servos count as at the safe pose within this
 SETTLE_TIMEOUT_S = 2.0
 STOP_TIMEOUT_S = 30.0
-RELEASE_TIMEOUT_S = 1.0     # torque-off commands are awaited this long       # the whole stop sequence is bounded: after this the process exits regardless
+RELEASE_TIMEOUT_S = 1.0     # torque-off commands, then the torque read-back, are each awaited this long
 MIN_RAMP_S = 0.3
 PEAK_RATIO = 1.875          # a minimum-jerk move peaks at 1.875 x its mean speed
-FINAL_SOURCES = ("signal", "fault", "monitor", "duration", "end of replay")   # stops no rearm undoes
+START_OUTSIDE_MAX = 1.5708  # rad (90 deg): a servo further outside its limits at start refuses the start
+
+
+class StartRefused(Exception):
+    """The show cannot start safely (raised before any torque is on); the message is one line for the operator."""
 
 
 class Driver(Protocol):
@@ -89,6 +101,7 @@ class Settings:
     duration: float | None = None
     thresholds: dict = field(default_factory=dict)
     keep_setpoints_s: float = 600.0     # most recent setpoints kept in memory for the preview
+    log_on_error: str = "continue"      # an unwritable log: "continue" (on the display, loudly) or "stop"
 
 
 @dataclass
@@ -106,8 +119,12 @@ class Summary:
     cpu_fraction: float
     wall_s: float
     realtime: str
-    final_state: dict[str, str]
+    final_state: dict[str, str]         # servo id -> what the read-back after the last stop confirmed
+    final_note: str
+    outcome: str                        # a StopKind value
+    exit_code: int
     fault: str | None = None
+    log_error: str | None = None
 
 
 def ramp_beats(start: np.ndarray, end: np.ndarray, max_speed: np.ndarray, fraction: float) -> float:
@@ -162,6 +179,8 @@ class Runtime:
         self.cue_log: deque[tuple[float, str, str, str | None]] = deque(maxlen=12)
         self.cues_seen = 0
         self.stop_reason = ""
+        self.stop_kind: StopKind | None = None
+        self._kinds: dict[Cue, StopKind] = {}      # the stops the runtime itself requested
         self.stop_final = False
         self.stop_tick: int | None = None
         self.stop_latency_ticks: float | None = None
@@ -180,6 +199,11 @@ class Runtime:
         self._stale_seen = 0
         self._superseded_seen = 0
         self._states_seen = 0.0
+        self._log_error_seen = False
+        self._confirming = False
+        self._release_t0 = 0.0
+        self.final_state: dict[str, str] = {}
+        self.final_note = "the show never stopped"
         self.realtime_note = ""
 
     # --- the loop ----------------------------------------------------------------------------------
@@ -187,6 +211,7 @@ class Runtime:
         wall0, cpu0 = time.perf_counter(), time.process_time()
         present = self._read_present()
         first = np.asarray(self.driver.first_pose(), dtype=float)
+        self._check_start(present)
         self.worker.start()
         previous = self._install_signals()
         try:
@@ -210,7 +235,7 @@ class Runtime:
                         raise
                     self.fault = f"software: {type(err).__name__}: {err}"
                     self._event("fault", error=self.fault)
-                    self.board.request_stop(Cue("stop", source=f"fault: {self.fault}"))
+                    self._request_stop(StopKind.PROTECTIVE, f"fault: {self.fault}")
         finally:
             leave_realtime()
             self._restore_signals(previous)
@@ -252,9 +277,9 @@ class Runtime:
             self._source = self.driver
         elif self.phase == "run":
             if self.s.duration is not None and t >= self.s.duration:
-                self.board.request_stop(Cue("stop", source="duration"))
+                self._request_stop(StopKind.END, "duration")
             elif self.driver.finished():
-                self.board.request_stop(Cue("stop", source="end of replay"))
+                self._request_stop(StopKind.END, "end of replay")
         elif self.phase == "braking" and self._source.done(t):
             self._enter("safe_pose", t)
             ramp = Planner(self.figure, self.s.rate_hz, 60.0)
@@ -288,7 +313,8 @@ class Runtime:
     def _begin_brake(self, t: float) -> None:
         cue = self.board.stop_cue
         self.stop_reason = cue.source if cue is not None else "stop"
-        self.stop_final = self.stop_reason.startswith(FINAL_SOURCES) or self.s.rearm_window <= 0
+        self.stop_kind = self._kinds.get(cue, StopKind.OPERATOR) if cue is not None else StopKind.OPERATOR
+        self.stop_final = self.stop_kind.final or self.s.rearm_window <= 0
         self.stop_tick = self.tick
         self._stop_wall = time.perf_counter()
         self._stop_requested_at = cue.time if cue is not None else time.perf_counter()
@@ -304,17 +330,25 @@ class Runtime:
         self.worker.resting = True
         self._stop_note = note
         self._enter("releasing", t)
+        self._confirming = False
+        self._release_t0 = t
 
     def _idle_phase(self, t: float) -> None:
         """The phases without setpoints; bus commands are awaited without blocking the loop."""
         done = self._pending is None or self._pending.is_set()
         if self.phase == "releasing":
-            if done or t - self._phase_t0 > RELEASE_TIMEOUT_S:
-                self._pending = None
-                self._enter("stopped", t)
-                self._stopped_at = t
-                self._event("safe_state", hold=[i for i in self.ids if i not in self.torque_off_ids],
-                            torque_off=self.torque_off_ids, note=self._stop_note)
+            if not (done or t - self._release_t0 > RELEASE_TIMEOUT_S):
+                return
+            if not self._confirming and not isinstance(self.worker.fault, PortLost):
+                self._confirming, self._release_t0 = True, t    # then read Torque Enable back from every servo
+                self.worker.torque = None
+                self._pending = self.worker.command("read_torque", list(self.ids))
+                return
+            read_back = self.worker.torque if done and self._confirming else None
+            self._pending = None
+            self._enter("stopped", t)
+            self._stopped_at = t
+            self._confirm(read_back)
         elif self.phase == "rearming":
             if not done:
                 return
@@ -334,7 +368,7 @@ class Runtime:
         if self.stop_final:
             return f"the stop ({self.stop_reason}) cannot be re-armed"
         self.board.rearm()
-        self.stop_reason, self.stop_tick = "", None
+        self.stop_reason, self.stop_kind, self.stop_tick = "", None, None
         self.phase = "rearming"
         self._pending = self.worker.command("read")
         self._event("rearm")
@@ -368,15 +402,16 @@ class Runtime:
 
     def _watch(self, t: float) -> None:
         w = self.worker
+        self._watch_log(t)
         if w.fault is not None and self.fault is None:
             self.fault = f"{type(w.fault).__name__}: {w.fault}"
             self._event("bus_fault", error=self.fault)
-            self.board.request_stop(Cue("stop", source=f"fault: {self.fault}"))
+            self._request_stop(StopKind.PROTECTIVE, f"fault: {self.fault}")
         if self.phase in ("soft_start", "run"):
             silent = time.perf_counter() - max(w.states_time, self._phase_wall)
             if silent > self.status_timeout and not self.board.stop_requested:
                 self._event("monitor", level="stop", reasons=[f"no servo status for {silent:.2f} s"])
-                self.board.request_stop(Cue("stop", source=f"monitor: no servo status for {silent:.2f} s"))
+                self._request_stop(StopKind.PROTECTIVE, f"monitor: no servo status for {silent:.2f} s")
         if w.superseded != self._superseded_seen:
             self._event("superseded", count=w.superseded - self._superseded_seen,
                         note="the bus thread had not written the previous setpoint yet")
@@ -395,13 +430,32 @@ class Runtime:
             if assessment.level != before:
                 self._event("monitor", level=assessment.level, reasons=assessment.reasons)
                 if assessment.level == "stop":
-                    self.board.request_stop(Cue("stop", source="monitor: " + "; ".join(assessment.reasons)))
+                    self._request_stop(StopKind.PROTECTIVE, "monitor: " + "; ".join(assessment.reasons))
                 else:
                     self._derate = self.s.derate_tempo if assessment.level == "slow" else 1.0
                     if self.phase == "run":
                         self.driver.derate(self._derate, t)
 
     def _written(self, written: Written) -> None:
+    def _watch_log(self, t: float) -> None:
+        """An unwritable log is told at once (stderr, the operator display) and stops the show if so set."""
+        error = self.log.error
+        if error is None or self._log_error_seen:
+            return
+        self._log_error_seen = True
+        stop = self.s.log_on_error == "stop"
+        print(f"chaoperform: WARNING: cannot write the show log {self.log.path} ({error}); "
+              + ("stopping the show (log_on_error = \"stop\")" if stop
+                 else "the show goes on UNLOGGED (log_on_error = \"continue\")"), file=sys.stderr, flush=True)
+        self.cue_log.append((t, "log lost", "log", error))
+        if stop:
+            self._request_stop(StopKind.PROTECTIVE, f"log: cannot write {self.log.path}: {error}")
+
+    def _request_stop(self, kind: StopKind, reason: str) -> None:
+        cue = Cue("stop", source=reason)
+        self._kinds[cue] = kind
+        self.board.request_stop(cue)
+
         """Bus-worker callback: the first stop-sequence write gives the stop latency."""
         if self.stop_tick is not None and self.stop_latency_ticks is None and written.tick >= self.stop_tick:
             self.stop_latency_ticks = (written.sent - self._stop_requested_at) * self.s.rate_hz
@@ -445,8 +499,8 @@ class Runtime:
             return {}
         previous = {}
         for sig in (signal.SIGINT, signal.SIGTERM, signal.SIGHUP):   # SIGHUP: the terminal went away
-            previous[sig] = signal.signal(sig, lambda s, f: self.board.request_stop(
-                Cue("stop", source=f"signal {signal.Signals(s).name}")))
+            previous[sig] = signal.signal(sig, lambda s, f: self._request_stop(
+                StopKind.SIGNAL, f"signal {signal.Signals(s).name}"))
         return previous
 
     @staticmethod
@@ -455,12 +509,55 @@ class Runtime:
             signal.signal(sig, handler)
 
     def _summary(self, wall: float, cpu: float) -> Summary:
+    def _check_start(self, present: np.ndarray) -> None:
+        """Refuse (before any torque is on) when a servo is more than START_OUTSIDE_MAX outside its limits."""
+        lower, upper = self.gate.lower, self.gate.upper
+        outside = np.maximum(lower - present, present - upper)
+        for i in np.flatnonzero(outside > START_OUTSIDE_MAX):
+            servo = self.figure.servos[i]
+            ticks = self.worker.states[int(servo.id)].position
+            raise StartRefused(
+                f"servo {servo.id} ({servo.name}) is at {present[i]:.3f} rad ({ticks} ticks), {outside[i]:.3f} rad "
+                f"outside its limits [{lower[i]:.3f}, {upper[i]:.3f}] (more than {START_OUTSIDE_MAX:.2f} rad): "
+                f"check its calibration, or move it back by hand with torque off")
+
+    def _confirm(self, read_back: dict[int, bool] | None) -> None:
+        """Per servo, what the read-back confirmed after a stop; the safe_state event says it, and what not."""
+        final = {}
+        for i in self.ids:
+            off_wanted = i in self.torque_off_ids
+            on = None if read_back is None else read_back.get(i)
+            final[str(i)] = ("not confirmed" if on is None else
+                             ("torque off" if off_wanted else "torque off (was to hold)") if not on else
+                             ("TORQUE STILL ON" if off_wanted else "holding"))
+        unconfirmed = [i for i in self.ids if final[str(i)] == "not confirmed"]
+        if isinstance(self.worker.fault, PortLost):
+            note = "port lost: nothing could be read back, the servos may still hold torque"
+        elif read_back is None:
+            note = f"no torque read-back within {RELEASE_TIMEOUT_S:g} s: the servos may still hold torque"
+        elif unconfirmed:
+            note = f"servos {', '.join(map(str, unconfirmed))} did not answer the read-back: they may still hold torque"
+        else:
+            note = "confirmed by a read-back of every servo"
+        self.final_state, self.final_note = final, note
+        groups = {state: [i for i in self.ids if final[str(i)] == state] for state in set(final.values())}
+        self._event("safe_state", read_back=groups, note=note, stop_note=self._stop_note)
+
+    def _exit_code(self) -> ExitCode:
+        """The stop's own code, raised to a protective stop by a fault or an unconfirmed torque-off."""
+        unsafe = any(self.final_state.get(str(i)) != "torque off" for i in self.torque_off_ids)
+        if self.fault is not None or unsafe or self.stop_kind is None:
+            return ExitCode.PROTECTIVE
+        return self.stop_kind.exit_code
+
         lateness = self.pacer.stats()
-        final = {str(i): ("torque off" if i in self.torque_off_ids else "hold") for i in self.ids}
+        code = self._exit_code()
         return Summary(
             phase_times=self.phase_times, lateness=lateness, superseded=self.worker.superseded,
             bus_writes=self.worker.writes, bus_errors=self.worker.errors, stale_holds=self.worker.stale_events,
             interventions=dict(self.gate.counts), cues=self.cues_seen, stop_reason=self.stop_reason,
             stop_latency_ticks=self.stop_latency_ticks, cpu_fraction=cpu, wall_s=wall,
-            realtime=self.realtime_note, final_state=final, fault=self.fault,
+            realtime=self.realtime_note, final_state=self.final_state, final_note=self.final_note,
+            outcome=(self.stop_kind or StopKind.PROTECTIVE).value, exit_code=int(code), fault=self.fault,
+            log_error=self.log.error,
         )

@@ -1,9 +1,10 @@
 """One performance session, shared by `perform` and `replay`: bus, log, cue inputs, display, preview.
 
 The caller builds the driver; everything around it is the same for a live variation and for a replayed log:
-open the bus (typed errors become one line and exit 1), write the log header, start the cue inputs, run the
-runtime under the live status, close everything in reverse order whatever happens, print the summary and
-render the preview from the setpoints that went to the bus.
+write the log header (an unwritable log is bad input: exit 2), open the bus (typed errors become one line
+and the protective exit code), start the cue inputs, run the runtime under the live status, close
+everything in reverse order whatever happens, print the summary and render the preview from the setpoints
+that went to the bus. The exit code is the runtime's (chaoperform.live.outcome).
 """
 
 from __future__ import annotations
@@ -23,7 +24,8 @@ from chaoperform.live.cues.base import CueBoard, CueInput
 from chaoperform.live.cues.osc import OscInput
 from chaoperform.live.display import LiveStatus, print_summary
 from chaoperform.live.log import ShowLog
-from chaoperform.live.runtime import Driver, Runtime, Settings, Summary
+from chaoperform.live.outcome import ExitCode
+from chaoperform.live.runtime import Driver, Runtime, Settings, StartRefused, Summary
 
 
 @dataclass
@@ -48,22 +50,26 @@ def bus_options(backend: str, log_path: Path, port: str | None, figure_bus_kind:
 
 def run_session(session: Session, board: CueBoard, make_driver: Callable[[ShowLog, SafetyGate], Driver],
                 inputs: list[CueInput], cleanup: Callable[[], None] = lambda: None) -> int:
-    """Perform; returns the exit code (0, or 1 after a bus fault)."""
+    """Perform; returns the exit code (an ExitCode)."""
     figure = session.figure
-    try:
-        bus = open_bus(session.backend, figure, session.port, session.baud,
-                       **bus_options(session.backend, session.log_path, session.port, figure.bus.kind))
-    except BusError as err:
-        cleanup()
-        print(f"chaoperform: bus error: {type(err).__name__}: {err} (check --port, power and wiring)", file=sys.stderr)
-        return 1
     header = {
         "title": session.title, "figure": figure.name, "servos": list(figure.names),
         "ids": [int(i) for i in figure.ids], "rate_hz": session.settings.rate_hz, "backend": session.backend,
         "port": session.port, "started": datetime.now(timezone.utc).isoformat(timespec="seconds"),
         "settings": asdict(session.settings), **session.header,
     }
-    log = ShowLog(session.log_path, header)
+    try:
+        log = ShowLog(session.log_path, header)
+    except BaseException:
+        cleanup()
+        raise
+    try:
+        bus = open_bus(session.backend, figure, session.port, session.baud,
+                       **bus_options(session.backend, session.log_path, session.port, figure.bus.kind))
+    except BusError as err:
+        cleanup()
+        log.close()
+        return _bus_error(err)
     started: list[CueInput] = []
     summary: Summary | None = None
     try:
@@ -73,6 +79,8 @@ def run_session(session: Session, board: CueBoard, make_driver: Callable[[ShowLo
         for cue_input in inputs:
             if isinstance(cue_input, OscInput):
                 cue_input.status = runtime.status_message
+            elif hasattr(cue_input, "attach"):       # an input that also reports the runtime (an ensemble node)
+                cue_input.attach(runtime)
         for cue_input in inputs:
             cue_input.start()
             started.append(cue_input)
@@ -83,8 +91,10 @@ def run_session(session: Session, board: CueBoard, make_driver: Callable[[ShowLo
         with LiveStatus(runtime, session.title, descriptions):
             summary = runtime.run()
     except BusError as err:
-        print(f"chaoperform: bus error: {type(err).__name__}: {err} (check --port, power and wiring)", file=sys.stderr)
-        return 1
+        return _bus_error(err)
+    except StartRefused as err:
+        print(f"chaoperform: refused to start: {err}", file=sys.stderr)
+        return ExitCode.PROTECTIVE
     finally:
         for cue_input in reversed(started):
             cue_input.close()
@@ -95,7 +105,12 @@ def run_session(session: Session, board: CueBoard, make_driver: Callable[[ShowLo
         bus.close()
     preview = _preview(session, runtime) if session.preview is not None else "off (--no-preview)"
     print_summary(summary, session.title, str(session.log_path), preview)
-    return 1 if summary.fault else 0
+    return summary.exit_code
+
+
+def _bus_error(err: BusError) -> ExitCode:
+    print(f"chaoperform: bus error: {type(err).__name__}: {err} (check --port, power and wiring)", file=sys.stderr)
+    return ExitCode.PROTECTIVE
 
 
 def _preview(session: Session, runtime: Runtime) -> str:

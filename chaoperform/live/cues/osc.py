@@ -15,6 +15,7 @@ Numbers must be int32, float32 or float64 (type tags i, f, d); names are strings
 rgba, MIDI, booleans, blobs, arrays, nil, time tags, a wrong count), an unknown address, a malformed
 packet: each is refused with its reason, on the server's one thread, and never reaches the control loop.
 Bundles are taken apart and their messages acted on when they arrive (time tags are not waited for).
+A datagram over DATAGRAM_LIMIT bytes is refused before it is parsed.
 """
 
 from __future__ import annotations
@@ -38,6 +39,7 @@ TAG_NAMES = {"i": "int32", "f": "float32", "d": "float64", "s": "string", "h": "
              "m": "midi", "T": "true", "F": "false", "N": "nil", "b": "blob", "t": "time tag", "[": "array",
              "]": "array", "c": "char", "S": "symbol", "I": "impulse"}
 MESSAGES_PER_PACKET = 64        # a bundle's messages beyond this are refused as one
+DATAGRAM_LIMIT = 1024           # bytes; a larger datagram is refused unparsed (python-osc reads ~13 bytes/µs)
 Status = Callable[[], "tuple | None"]
 
 
@@ -86,6 +88,9 @@ class CueDispatcher(Dispatcher):
     def call_handlers_for_packet(self, data: bytes, client_address: tuple) -> list:
         """Handle one datagram; returns the replies (a /status answer) for the sender."""
         source = f"osc {client_address[0]}:{client_address[1]}"
+        if len(data) > DATAGRAM_LIMIT:
+            self.board.refuse("osc", data[:32], source, f"datagram of {len(data)} bytes (at most {DATAGRAM_LIMIT})")
+            return []
         try:
             messages = [timed.message for timed in OscPacket(data).messages]
         except Exception as err:   # noqa: BLE001 - python-osc raises several types (and RecursionError)
