@@ -242,6 +242,7 @@ def load_show(path: str | Path) -> Show:
         "title": (c.string(), path.stem), "figure": (c.string(allow_empty=False), "marionette"),
         "duration": (_duration(c), 15.0), "log": (c.output, None), "preview": (_preview(c), ""),
         "opening": (c.string(allow_empty=False), None), "keys": (c.boolean, True),
+        "log_on_error": (c.string(("continue", "stop")), "continue"),
     })
     pieces = _pieces(c, top["pieces"])
     opening = show["opening"] or next(iter(pieces))
@@ -253,7 +254,6 @@ def load_show(path: str | Path) -> Show:
         path=path, title=show["title"], figure=show["figure"], duration=show["duration"],
         log=show["log"] or Path("out") / f"{stem}.log.jsonl",
         preview=None if preview is None else (Path(preview) if preview else Path("out") / f"{stem}.mp4"),
-        "log_on_error": (c.string(("continue", "stop")), "continue"),
         pieces=pieces, opening=opening, variation=_variation(c, top["variation"]),
         tempo=_tempo(c, top["tempo"]), bus=_bus(c, top["bus"]), control=_control(c, top["control"]),
         safety=_safety(c, top["safety"]), osc=_osc(c, top["osc"]), midi=_midi(c, top["midi"], pieces),

@@ -23,6 +23,7 @@ COMMANDS: dict[str, tuple[str, str]] = {
                            "(or the viewer)"),
     "replay": ("replay", "play a show log back on any back end (through the safety gate again)"),
     "scan": ("scan", "list the servos answering on a Dynamixel or Feetech bus"),
+    "report": ("report", "write a self-contained HTML report (plots) of a show log"),
     "smooth": ("smooth", "bridge a variation's abrupt transitions with corpus postures (record + optional BVH)"),
     "figures": ("figures", "list the figures you can name: in ./robots, in the user directory, bundled"),
     "find-port": ("find_port", "list serial ports (USB vendor/product/serial) and find the adapter by unplugging it"),

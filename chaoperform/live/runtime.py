@@ -210,8 +210,8 @@ class Runtime:
     def run(self) -> Summary:
         wall0, cpu0 = time.perf_counter(), time.process_time()
         present = self._read_present()
-        first = np.asarray(self.driver.first_pose(), dtype=float)
         self._check_start(present)
+        first = np.asarray(self.driver.first_pose(), dtype=float)
         self.worker.start()
         previous = self._install_signals()
         try:
@@ -329,9 +329,9 @@ class Runtime:
         self._pending = self.worker.command("torque_off", self.torque_off_ids) if release else None
         self.worker.resting = True
         self._stop_note = note
-        self._enter("releasing", t)
         self._confirming = False
         self._release_t0 = t
+        self._enter("releasing", t)
 
     def _idle_phase(self, t: float) -> None:
         """The phases without setpoints; bus commands are awaited without blocking the loop."""
@@ -401,8 +401,8 @@ class Runtime:
                             accepted=note is None, note=note or "", latency_s=time.perf_counter() - cue.time)
 
     def _watch(self, t: float) -> None:
-        w = self.worker
         self._watch_log(t)
+        w = self.worker
         if w.fault is not None and self.fault is None:
             self.fault = f"{type(w.fault).__name__}: {w.fault}"
             self._event("bus_fault", error=self.fault)
@@ -436,7 +436,6 @@ class Runtime:
                     if self.phase == "run":
                         self.driver.derate(self._derate, t)
 
-    def _written(self, written: Written) -> None:
     def _watch_log(self, t: float) -> None:
         """An unwritable log is told at once (stderr, the operator display) and stops the show if so set."""
         error = self.log.error
@@ -456,6 +455,7 @@ class Runtime:
         self._kinds[cue] = kind
         self.board.request_stop(cue)
 
+    def _written(self, written: Written) -> None:
         """Bus-worker callback: the first stop-sequence write gives the stop latency."""
         if self.stop_tick is not None and self.stop_latency_ticks is None and written.tick >= self.stop_tick:
             self.stop_latency_ticks = (written.sent - self._stop_requested_at) * self.s.rate_hz
@@ -508,7 +508,6 @@ class Runtime:
         for sig, handler in previous.items():
             signal.signal(sig, handler)
 
-    def _summary(self, wall: float, cpu: float) -> Summary:
     def _check_start(self, present: np.ndarray) -> None:
         """Refuse (before any torque is on) when a servo is more than START_OUTSIDE_MAX outside its limits."""
         lower, upper = self.gate.lower, self.gate.upper
@@ -550,6 +549,7 @@ class Runtime:
             return ExitCode.PROTECTIVE
         return self.stop_kind.exit_code
 
+    def _summary(self, wall: float, cpu: float) -> Summary:
         lateness = self.pacer.stats()
         code = self._exit_code()
         return Summary(
