@@ -1,0 +1,331 @@
+"""Stage faults against a running `perform` (a subprocess) on emulated Dynamixel and Feetech buses.
+
+Each case starts the real command on a pty emulator (the vendors' SDKs talk to it), makes one thing go wrong
+(a servo that starts 600 ticks outside its limits, a 150 ms bus stall, 1 % of the replies dropped, the
+emulator process killed, a log that can no longer be written) and judges from the EMULATOR's own record:
+every goal inside the figure's limits (a servo that started outside: only ever moving back in), every
+per-servo goal step within its max speed x the time since the previous goal to it (+ one control tick
+and one encoder tick), torque off at the end where the figure says so, an honest summary, and the exit
+code. Waits are on log events and process exits, never on a wall-clock window; timeouts scale with load.
+"""
+
+from __future__ import annotations
+
+import json
+import math
+import os
+import resource
+import signal
+import subprocess
+import sys
+from dataclasses import dataclass
+from pathlib import Path
+
+import numpy as np
+import pytest
+
+from chaoperform.buses.emulators.pty import EmulatedBus, Fault
+from chaoperform.figure.definition import load_figure
+from chaoperform.errors import InputError
+from chaoperform.live.log import ShowLog, read_records
+from chaoperform.live.outcome import ExitCode
+from tests.conftest import REPO
+from tests.test_perform_e2e import event_time, patience, wait_for
+
+ENV = {**os.environ, "PYTHONUNBUFFERED": "1"}
+TICK_S = 0.01                 # the shows' control period
+OUTSIDE_TICKS = 600
+
+
+@dataclass(frozen=True)
+class Stage:
+    """One emulated bus kind with the figure and show that run on it."""
+
+    kind: str
+    figure: str
+    show: str
+    outside_joint: str        # a joint whose +600-tick posture is collision-free (see the docs' table)
+
+    def emulator(self, record: Path) -> EmulatedBus:
+        figure = load_figure(self.figure)
+        servos = [(int(s.id), s.model) for s in figure.servos]
+        if self.kind == "dynamixel":
+            from chaoperform.buses.emulators.dynamixel import dynamixel_bus
+
+            return dynamixel_bus(servos, record=str(record))
+        from chaoperform.buses.emulators.feetech import feetech_bus
+
+        return feetech_bus(servos, record=str(record))
+
+
+STAGES = {"dynamixel": Stage("dynamixel", "marionette", "shows/demo.toml", "head_pan"),
+          "feetech": Stage("feetech", "tabletop", "shows/port_de_bras.toml", "head_pan")}
+
+
+def place(emulator: EmulatedBus, figure, ticks: np.ndarray) -> None:
+    """Put every emulated servo's horn (and its goal) at `ticks` before the show."""
+    for servo, value in zip(figure.servos, ticks):
+        emulated = emulator.servos[int(servo.id)]
+        emulator.move(int(servo.id), int(value))
+        emulated.set(emulated.ROLES["goal"], int(value))
+
+
+def perform(stage: Stage, port: str, log: Path, duration: float, *extra: str, preexec=None) -> subprocess.Popen:
+    return subprocess.Popen(
+        [sys.executable, "-m", "chaoperform", "perform", stage.show, "--backend", stage.kind, "--port", port,
+         "--no-osc", "--duration", str(duration), "--no-preview", "--log", str(log), *extra],
+        cwd=REPO, env=ENV, text=True, stdout=subprocess.PIPE, stderr=subprocess.PIPE, preexec_fn=preexec)
+
+
+def finish(proc: subprocess.Popen, timeout: float = 60.0) -> tuple[str, str]:
+    try:
+        return proc.communicate(timeout=timeout * patience())
+    finally:
+        if proc.poll() is None:
+            proc.kill()
+            proc.communicate()
+
+
+def started(log: Path) -> None:
+    wait_for(lambda: event_time(read_records(log), "run") is not None, 60, "the show to start")
+
+
+def run_case(stage: Stage, tmp: Path, *, duration: float = 6.0, start: np.ndarray | None = None,
+             during=None) -> dict:
+    """Perform `stage`'s show on its emulator; `during(emulator, log)` runs once the show is running."""
+    figure = load_figure(stage.figure)
+    record, log = tmp / "emulator.jsonl", tmp / "show.jsonl"
+    emulator = stage.emulator(record)
+    place(emulator, figure, figure.to_ticks(figure.safe_pose) if start is None else start)
+    with emulator:
+        proc = perform(stage, emulator.port, log, duration)
+        try:
+            started(log)
+            if during is not None:
+                during(emulator, log)
+        finally:
+            out, err = finish(proc)
+        torque = {sid: servo.get(servo.ROLES["torque"]) for sid, servo in emulator.servos.items()}
+    return {"figure": figure, "rc": proc.returncode, "out": out, "err": err, "log": read_records(log),
+            "record": [json.loads(line) for line in record.read_text().splitlines()], "torque": torque}
+
+
+# --- judging from the emulator's record ---------------------------------------------------------------
+def goal_writes(record: list[dict]) -> dict[int, list[tuple[float, int]]]:
+    """servo id -> [(monotonic time, goal ticks)] of every Goal_Position the emulator received, in order."""
+    out: dict[int, list[tuple[float, int]]] = {}
+    for event in record:
+        if event.get("event") == "instruction":
+            for write in event.get("writes", []):
+                if write["register"] == "Goal_Position":
+                    out.setdefault(write["id"], []).append((event["t"], write["value"]))
+    return out
+
+
+def tick_limits(figure) -> dict[int, tuple[float, float]]:
+    low, high = np.sort(np.stack([figure.to_ticks(figure.lower), figure.to_ticks(figure.upper)]), axis=0)
+    return {int(i): (float(lo), float(hi)) for i, lo, hi in zip(figure.ids, low, high)}
+
+
+def speeds(figure) -> dict[int, float]:
+    """servo id -> max speed in ticks/s."""
+    return {int(s.id): s.max_speed * s.ticks_per_rev / (2 * math.pi) for s in figure.servos}
+
+
+def assert_safe_motion(run: dict, outside: int | None = None) -> int:
+    """Every goal inside the limits (`outside`: that servo only moves back in), every step within max
+    speed x elapsed (+ one control tick, + one encoder tick). Returns the number of goals judged."""
+    figure = run["figure"]
+    writes, limits, speed = goal_writes(run["record"]), tick_limits(figure), speeds(figure)
+    assert set(writes) == {int(i) for i in figure.ids}, "some servo never got a goal"
+    judged = 0
+    for sid, series in writes.items():
+        t = np.array([w[0] for w in series])
+        g = np.array([w[1] for w in series], dtype=float)
+        lo, hi = limits[sid]
+        if sid == outside:
+            inside = np.flatnonzero((g >= lo - 1) & (g <= hi + 1))
+            assert inside.size, f"servo {sid} never came inside its limits"
+            before = g[: inside[0] + 1]
+            distance = np.maximum(lo - before, before - hi)
+            assert np.all(np.diff(distance) <= 1), f"servo {sid} moved away from its limits"
+            g_in = g[inside[0]:]
+        else:
+            g_in = g
+        assert np.all(g_in >= lo - 1) and np.all(g_in <= hi + 1), \
+            f"servo {sid}: goal outside [{lo:.0f}, {hi:.0f}]: {g_in.min():.0f}..{g_in.max():.0f}"
+        allowed = speed[sid] * (np.diff(t) + TICK_S) + 1
+        steps = np.abs(np.diff(g))
+        worst = int(np.argmax(steps - allowed)) if steps.size else 0
+        assert np.all(steps <= allowed), (f"servo {sid}: a {steps[worst]:.0f}-tick goal step {np.diff(t)[worst] * 1e3:.1f} ms "
+                                          f"after the previous one (allowed {allowed[worst]:.0f})")
+        judged += len(g)
+    return judged
+
+
+def assert_released(run: dict) -> None:
+    """Torque off where the figure says so, held elsewhere, and the summary says what was read back."""
+    figure = run["figure"]
+    for servo in figure.servos:
+        want = 0 if servo.on_stop == "torque_off" else 1
+        assert run["torque"][int(servo.id)] == want, f"servo {servo.id}: torque {run['torque'][int(servo.id)]}"
+    summary = next(r for r in run["log"] if r["type"] == "summary")
+    assert summary["final_note"] == "confirmed by a read-back of every servo"
+    assert {k for k, v in summary["final_state"].items() if v == "torque off"} == \
+        {str(s.id) for s in figure.servos if s.on_stop == "torque_off"}
+
+
+def assert_ran_to_its_duration(run: dict) -> None:
+    assert run["rc"] == ExitCode.END, run["out"] + run["err"]
+    assert "Traceback" not in run["err"]
+    stop = next(r for r in run["log"] if r.get("event") == "stop_requested")
+    assert stop["reason"] == "duration"
+
+
+# --- the cases -----------------------------------------------------------------------------------------
+@pytest.mark.parametrize("kind", sorted(STAGES))
+def test_servo_600_ticks_outside_its_limits_is_brought_back_in(kind, tmp_path):
+    stage = STAGES[kind]
+    figure = load_figure(stage.figure)
+    i = figure.index(stage.outside_joint)
+    start = figure.to_ticks(figure.safe_pose).astype(int)
+    limits = tick_limits(figure)[int(figure.servos[i].id)]
+    start[i] = int(limits[1]) + OUTSIDE_TICKS
+    run = run_case(stage, tmp_path, start=start)
+    assert_ran_to_its_duration(run)
+    sid = int(figure.servos[i].id)
+    first = goal_writes(run["record"])[sid][0][1]
+    assert abs(first - start[i]) <= 1, f"the first goal {first} is not where the servo was ({start[i]})"
+    assert_safe_motion(run, outside=sid)
+    assert_released(run)
+
+
+@pytest.mark.parametrize("kind", sorted(STAGES))
+def test_a_150_ms_bus_stall(kind, tmp_path):
+    def stall(emulator, log):
+        wait_for(lambda: len([r for r in read_records(log) if r["type"] == "setpoint" and r["phase"] == "run"]) > 100,
+                 30, "a second of performance")
+        emulator.inject(Fault("stall", None, 150.0))
+
+    run = run_case(STAGES[kind], tmp_path, during=stall)
+    assert_ran_to_its_duration(run)
+    assert any(e.get("event") == "fault" and e.get("kind") == "stall" for e in run["record"])
+    assert_safe_motion(run)
+    assert_released(run)
+
+
+@pytest.mark.parametrize("kind", sorted(STAGES))
+def test_one_percent_of_the_replies_dropped(kind, tmp_path):
+    def drop(emulator, log):
+        emulator.inject(Fault("drop", None, 0.01))
+
+    run = run_case(STAGES[kind], tmp_path, duration=8.0, during=drop)
+    dropped = sum(e.get("event") == "dropped" for e in run["record"])
+    assert dropped > 0, "no reply was dropped"
+    assert_ran_to_its_duration(run)
+    assert_safe_motion(run)
+    assert_released(run)
+
+
+@pytest.mark.parametrize("kind", sorted(STAGES))
+def test_emulator_killed_mid_show(kind, tmp_path):
+    """The emulator process is SIGKILLed: the port is lost; the summary must not claim torque went off."""
+    stage = STAGES[kind]
+    record, log = tmp_path / "emulator.jsonl", tmp_path / "show.jsonl"
+    emulator = subprocess.Popen([sys.executable, "-m", "chaoperform", "emulate", kind, "--figure", stage.figure,
+                                 "--record", str(record)], cwd=REPO, env=ENV, text=True, stdout=subprocess.PIPE,
+                                stderr=subprocess.PIPE)
+    try:
+        port = emulator.stdout.readline().strip()
+        assert port.startswith("/dev/"), port + emulator.stderr.read()
+        proc = perform(stage, port, log, 60.0)
+        try:
+            started(log)
+            wait_for(lambda: len([r for r in read_records(log) if r["type"] == "setpoint"]) > 100, 30,
+                     "a second of performance")
+            emulator.send_signal(signal.SIGKILL)
+            emulator.wait(timeout=10 * patience())
+        finally:
+            out, err = finish(proc)
+    finally:
+        if emulator.poll() is None:
+            emulator.kill()
+        emulator.communicate()
+    assert proc.returncode == ExitCode.PROTECTIVE, out + err
+    assert "Traceback" not in err
+    records = read_records(log)
+    stop = next(r for r in records if r.get("event") == "stop_requested")
+    assert stop["reason"].startswith(("fault: PortLost", "monitor: no servo status")), stop
+    safe = next(r for r in records if r.get("event") == "safe_state")
+    assert "may still hold torque" in safe["note"]
+    summary = next(r for r in records if r["type"] == "summary")
+    assert set(summary["final_state"].values()) == {"not confirmed"}, summary["final_state"]
+    assert "may still hold torque" in out and "torque off: ids" not in out
+    run = {"figure": load_figure(stage.figure), "record": [json.loads(line) for line in record.read_text().splitlines()]}
+    assert_safe_motion(run)
+
+
+def _file_size_limit(limit: int):
+    """A child's preexec: writes past `limit` bytes fail with EFBIG (Python ignores SIGXFSZ) - a disk that fills."""
+    return lambda: resource.setrlimit(resource.RLIMIT_FSIZE, (limit, limit))
+
+
+def test_log_that_fills_up_is_reported_and_the_show_goes_on(tmp_path):
+    stage = STAGES["dynamixel"]
+    figure = load_figure(stage.figure)
+    record, log = tmp_path / "emulator.jsonl", tmp_path / "show.jsonl"
+    emulator = stage.emulator(record)
+    place(emulator, figure, figure.to_ticks(figure.safe_pose))
+    with emulator:
+        proc = perform(stage, emulator.port, log, 8.0, preexec=_file_size_limit(200_000))
+        out, err = finish(proc)
+    assert proc.returncode == ExitCode.END, out + err
+    assert "Traceback" not in err
+    warnings = [line for line in err.splitlines() if "cannot write the show log" in line]
+    assert len(warnings) == 1 and str(log) in warnings[0] and "UNLOGGED" in warnings[0], err
+    assert "LOST" in out, out
+    # the log stopped early, the servos did not: goals kept coming after the last logged setpoint
+    logged = [r for r in read_records(log) if r["type"] == "setpoint"]
+    goals = [e for e in (json.loads(line) for line in record.read_text().splitlines())
+             if e.get("instruction") == "SYNC_WRITE"]
+    assert log.stat().st_size <= 200_000 and len(goals) > len(logged) + 200
+    with emulator.lock:
+        torque = {sid: s.get(s.ROLES["torque"]) for sid, s in emulator.servos.items()}
+    assert all(torque[int(s.id)] == (0 if s.on_stop == "torque_off" else 1) for s in figure.servos)
+
+
+def test_log_that_fills_up_stops_the_show_when_the_show_says_so(tmp_path):
+    stage = STAGES["dynamixel"]
+    figure = load_figure(stage.figure)
+    text = (REPO / stage.show).read_text().replace("[show]\n", "[show]\nlog_on_error = \"stop\"\n", 1)
+    show = tmp_path / "stop_on_log_error.toml"
+    show.write_text(text.replace('source = "pieces/', f'source = "{REPO / "shows" / "pieces"}/'))
+    record, log = tmp_path / "emulator.jsonl", tmp_path / "show.jsonl"
+    emulator = stage.emulator(record)
+    place(emulator, figure, figure.to_ticks(figure.safe_pose))
+    with emulator:
+        proc = subprocess.Popen(
+            [sys.executable, "-m", "chaoperform", "perform", str(show), "--backend", "dynamixel", "--port",
+             emulator.port, "--no-osc", "--duration", "60", "--no-preview", "--log", str(log)],
+            cwd=REPO, env=ENV, text=True, stdout=subprocess.PIPE, stderr=subprocess.PIPE,
+            preexec_fn=_file_size_limit(100_000))
+        out, err = finish(proc)
+    assert proc.returncode == ExitCode.PROTECTIVE, out + err
+    assert "Traceback" not in err and "stopping the show" in err
+    assert "log: cannot write" in out
+    run = {"figure": figure, "record": [json.loads(line) for line in record.read_text().splitlines()]}
+    assert_safe_motion(run)
+
+
+def test_an_unwritable_log_at_start_is_one_line_and_exit_2(tmp_path):
+    proc = subprocess.run([sys.executable, "-m", "chaoperform", "perform", "shows/demo.toml", "--no-osc",
+                           "--no-preview", "--log", "/dev/full"], cwd=REPO, env=ENV, capture_output=True,
+                          text=True, timeout=120 * patience())
+    assert proc.returncode == ExitCode.INPUT
+    lines = proc.stderr.strip().splitlines()
+    assert len(lines) == 1 and "/dev/full" in lines[0], proc.stderr
+
+
+def test_a_log_whose_header_cannot_be_written_is_bad_input():
+    with pytest.raises(InputError, match="/dev/full: cannot write the show log: No space left on device"):
+        ShowLog("/dev/full", {"figure": "marionette"})
