@@ -46,6 +46,20 @@ class Script:
         os.write(self._write, (text + "\n").encode())
 
 
+class Running:
+    """`chaoperform calibrate ARGS` on a thread, so the test can move the servos while it measures."""
+
+    def __init__(self, *args: str) -> None:
+        self._result: list[int] = []
+        self._thread = threading.Thread(target=lambda: self._result.append(main(["calibrate", *args])))
+        self._thread.start()
+
+    def finish(self) -> int | None:
+        """Its exit code once it has ended (None if it did not end in 20 s)."""
+        self._thread.join(timeout=20)
+        return self._result[0] if self._result else None
+
+
 def sync_reads(emu) -> int:
     return sum(e.get("instruction") == "SYNC_READ" for e in emu.events)
 
@@ -68,18 +82,14 @@ def test_calibrate_measures_zero_range_and_is_applied_on_load(figure_copy, monke
         emu.servos[1].set("Torque_Enable", 1)
         script = Script(monkeypatch)
         script.line()                                                 # zero pose: Enter at once
-        result: list[int] = []
-        worker = threading.Thread(target=lambda: result.append(main(
-            ["calibrate", str(figure_copy), "--port", emu.port, "--yes", "--flip", "l_el", "--rate", "200"])))
-        worker.start()
+        calibration = Running(str(figure_copy), "--port", emu.port, "--yes", "--flip", "l_el", "--rate", "200")
         wait_reads(emu, 2)                                            # zero read + the measuring loop
         emu.move(5, zero[5] - 600)                                    # r_el through part of its range
         wait_reads(emu)
         emu.move(5, zero[5] + 900)
         wait_reads(emu)
         script.line()                                                 # end of the range sweep
-        worker.join(timeout=20)
-        assert result == [0]
+        assert calibration.finish() == 0
         assert emu.servos[1].get("Torque_Enable") == 0                # torque went off first
     calibrated = load_figure(figure_copy)
     assert calibrated.calibration_path == figure_copy.with_name("marionette.calibration.toml")
@@ -100,15 +110,12 @@ def test_calibrate_detects_a_reversed_servo(figure_copy, monkeypatch):
         script = Script(monkeypatch)
         script.line()                                                 # zero pose
         script.line()                                                 # no range sweep
-        result: list[int] = []
-        worker = threading.Thread(target=lambda: result.append(main(
-            ["calibrate", str(figure_copy), "--port", emu.port, "--yes", "--servos", "r_el", "--detect-direction"])))
-        worker.start()
+        calibration = Running(str(figure_copy), "--port", emu.port, "--yes", "--servos", "r_el",
+                              "--detect-direction")
         wait_reads(emu, 2)                                            # the zero pose is read, and again
         emu.move(5, 2048 - 300)                                       # "positive" makes the ticks fall
         script.line()
-        worker.join(timeout=20)
-        assert result == [0]
+        assert calibration.finish() == 0
     r_el = load_figure(figure_copy).servos[figure.index("r_el")]
     assert r_el.sign == -figure.servos[figure.index("r_el")].sign
 
@@ -121,16 +128,12 @@ def test_calibrate_a_feetech_figure(tmp_path, monkeypatch):
         emu.move(head.id, 2100)
         script = Script(monkeypatch)
         script.line()                                                 # zero pose
-        result: list[int] = []
-        worker = threading.Thread(target=lambda: result.append(main(
-            ["calibrate", str(path), "--port", emu.port, "--yes", "--servos", "head_pan", "--rate", "200"])))
-        worker.start()
+        calibration = Running(str(path), "--port", emu.port, "--yes", "--servos", "head_pan", "--rate", "200")
         wait_reads(emu, 2)
         emu.move(head.id, 2100 - 300)
         wait_reads(emu)
         script.line()
-        worker.join(timeout=20)
-        assert result == [0]
+        assert calibration.finish() == 0
     calibrated = load_figure(path).servos[figure.index("head_pan")]
     assert calibrated.zero_offset == 2100
     assert calibrated.lower == pytest.approx(max(head.lower, -300 * 2 * math.pi / 4096 * head.sign), abs=1e-4)
@@ -147,16 +150,12 @@ def test_recalibrating_one_servo_widens_its_old_limits_and_keeps_the_others(figu
         assert main(["calibrate", str(figure_copy), "--port", emu.port, "--servos", "r_el"]) == 1
         assert "lower = -0.1" in earlier.read_text()                  # the earlier file is back
         script.line()
-        result: list[int] = []
-        worker = threading.Thread(target=lambda: result.append(main(
-            ["calibrate", str(figure_copy), "--port", emu.port, "--yes", "--servos", "r_el", "--rate", "200"])))
-        worker.start()
+        calibration = Running(str(figure_copy), "--port", emu.port, "--yes", "--servos", "r_el", "--rate", "200")
         wait_reads(emu, 2)
         emu.move(5, 2048 - 600)
         wait_reads(emu)
         script.line()
-        worker.join(timeout=20)
-        assert result == [0]
+        assert calibration.finish() == 0
     calibrated = load_figure(figure_copy)
     r_el = calibrated.servos[calibrated.index("r_el")]
     assert r_el.lower == pytest.approx(-600 * 2 * math.pi / 4096, abs=1e-4) and r_el.upper == 0.0
@@ -170,17 +169,13 @@ def test_a_zero_off_the_figure_is_said_at_once_and_taken_again(figure_copy, monk
         emu.move(6, 2048 - 30)
         script = Script(monkeypatch)
         script.line()                                                 # zero pose
-        result: list[int] = []
-        worker = threading.Thread(target=lambda: result.append(main(
-            ["calibrate", str(figure_copy), "--port", emu.port, "--yes", "--servos", "r_el,l_el", "--rate", "200"])))
-        worker.start()
+        calibration = Running(str(figure_copy), "--port", emu.port, "--yes", "--servos", "r_el,l_el", "--rate", "200")
         wait_reads(emu, 2)                                            # zeros taken and read back: checked
         emu.move(5, 2048 + 40)                                        # the horn put right
         script.line()                                                 # take the zeros again
         wait_reads(emu, 3)                                            # taken, read back, measuring
         script.line()                                                 # no range sweep
-        worker.join(timeout=20)
-        assert result == [0]
+        assert calibration.finish() == 0
     err = " ".join(capsys.readouterr().err.split())                 # rich wraps long lines
     assert "r_el: zero 2648 ticks: +52.7 deg from the figure's zero_offset 2048" in err
     assert "l_el: zero 2018 ticks (-2.6 deg from the figure's), ok" in err
@@ -212,19 +207,15 @@ def test_the_middle_of_the_measured_range_as_zero_on_feetech(tmp_path, monkeypat
     with feetech_bus([(s.id, s.model) for s in figure.servos]) as emu:
         emu.move(head.id, 2100)
         script = Script(monkeypatch)
-        result: list[int] = []
-        worker = threading.Thread(target=lambda: result.append(main(
-            ["calibrate", str(path), "--port", emu.port, "--yes", "--servos", "head_pan", "--zero", "middle",
-             "--rate", "200"])))
-        worker.start()
+        calibration = Running(str(path), "--port", emu.port, "--yes", "--servos", "head_pan", "--zero", "middle",
+                              "--rate", "200")
         wait_reads(emu, 2)                                            # start read + the measuring loop
         emu.move(head.id, 2100 - 300)
         wait_reads(emu)
         emu.move(head.id, 2100 + 500)
         wait_reads(emu)
         script.line()                                                 # end of the sweep: zero = its middle
-        worker.join(timeout=20)
-        assert result == [0]
+        assert calibration.finish() == 0
     calibrated = load_figure(path).servos[figure.index("head_pan")]
     assert calibrated.zero_offset == 2200
     half = 400 * 2 * math.pi / 4096

@@ -56,7 +56,8 @@ def script(page: Path) -> str:
 
 
 def test_conventions_are_applied_as_documented():
-    block = 'chaoperform a && python -m pytest\ncat > f <<EOF\nx \\\ny\n    z\nEOF\npython -m pip install -e . && b  # c\n'
+    block = 'chaoperform a && python -m pytest\ncat > f <<EOF\nx \\\ny\n    z\nEOF\n'
+    block += 'python -m pip install -e . && b  # c\n'
     block += "chaoperform viewer  # doc-test: skip (needs a display)\n"
     assert [runnable(line) for line in logical_lines(block)] == [
         "chaoperform a\n", "cat > f <<EOF\n", "x \\\ny\n", "    z\n", "EOF\n", "b  # c\n", ""]

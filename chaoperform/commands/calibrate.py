@@ -52,6 +52,7 @@ from rich.console import Console
 from rich.live import Live
 from rich.table import Table
 
+from chaoperform.bounds import Bound
 from chaoperform.buses import open_bus
 from chaoperform.buses.base import BusError, BusTimeout, PortLost
 from chaoperform.errors import InputError
@@ -60,7 +61,9 @@ from chaoperform.resources import calibration_path
 UNMOVED_RAD = 0.05        # a joint that moved less than this keeps the figure's limits
 DIRECTION_TICKS = 20      # the least movement that tells a direction
 READBACK_TICKS = 8        # a zero read again may differ by this much (the figure was held still)
-ZERO_TOLERANCE_DEG = 30.0  # default: how far a zero may lie from the figure's own zero_offset
+ZERO_TOLERANCE = Bound(0.0, 180.0, open_lo=True, unit="deg")   # how far a zero may lie from the figure's
+ZERO_TOLERANCE_DEG = 30.0                                       # own zero_offset, and its default
+READ_RATE = Bound(1.0, 1000.0, unit="Hz")
 ZERO_MODES = ("pose", "middle")
 
 Rows = dict[str, dict[str, Any]]
@@ -94,14 +97,15 @@ def configure(parser: argparse.ArgumentParser) -> None:
     parser.add_argument("--zero", choices=ZERO_MODES, default="pose",
                         help="pose: the present positions at the zero pose (default); middle: the middle of each "
                              "measured range")
-    parser.add_argument("--zero-tolerance", type=float, default=ZERO_TOLERANCE_DEG, metavar="DEG",
-                        help=f"how far (degrees) a zero may lie from the figure's zero_offset "
+    parser.add_argument("--zero-tolerance", type=ZERO_TOLERANCE.option, default=ZERO_TOLERANCE_DEG, metavar="DEG",
+                        help=f"how far a zero may lie from the figure's zero_offset, {ZERO_TOLERANCE.describe()} "
                              f"(default {ZERO_TOLERANCE_DEG:g})")
     parser.add_argument("--flip", action="append", default=[], metavar="NAME",
                         help="invert this servo's direction (repeatable)")
     parser.add_argument("--detect-direction", action="store_true",
                         help="ask for a small positive move of each joint and take the sign from it")
-    parser.add_argument("--rate", type=float, default=20.0, help="position reads per second while measuring")
+    parser.add_argument("--rate", type=READ_RATE.option, default=20.0,
+                        help=f"position reads per second while measuring, {READ_RATE.describe()} (default 20)")
     parser.add_argument("--yes", action="store_true", help="do not ask before switching the torque off")
 
 
@@ -374,8 +378,6 @@ def _calibrate(args: argparse.Namespace, figure, earlier: Rows) -> str | None:
 
 
 def run(args: argparse.Namespace) -> int:
-    if not 0 < args.zero_tolerance <= 180:
-        raise InputError("--zero-tolerance", None, f"{args.zero_tolerance:g} is not in (0, 180] degrees")
     with overlay(args.figure) as (figure, path, earlier, save):
         try:
             text = _calibrate(args, figure, earlier)
