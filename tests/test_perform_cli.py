@@ -134,3 +134,12 @@ def test_record_backend_wraps_the_figures_own_bus():
         "path": str(Path("out/show.bus.jsonl")), "inner": "feetech"}
     assert bus_options("record", Path("out/show.jsonl"), None, "dynamixel")["inner"] is None  # a dry run
     assert bus_options("sim", Path("out/show.jsonl"), None, "dynamixel") == {}
+
+
+def test_help_lists_the_exit_codes():
+    proc = subprocess.run([sys.executable, "-m", "chaoperform", "perform", "--help"], cwd=REPO, env=ENV,
+                          capture_output=True, text=True, timeout=60 * patience())
+    assert proc.returncode == 0
+    listed = {int(line.split()[0]) for line in proc.stdout.split("Exit codes:")[1].splitlines()
+              if line.strip() and line.split()[0].isdigit()}
+    assert listed == {int(code) for code in ExitCode}
