@@ -231,10 +231,21 @@ def load_show(path: str | Path) -> Show:
     if not path.is_file():
         known = ", ".join(found.name for found in available(Kind.SHOW))
         raise InputError(path, None, f"no such show file (shows by name: {known})")
+    return show_from_data(read_toml(path), path)
+
+
+def read_toml(path: Path) -> dict[str, Any]:
+    """A show file's TOML as a dict (one line naming the file when it cannot be read)."""
     try:
-        data = tomllib.loads(path.read_text(encoding="utf-8"))
+        return tomllib.loads(path.read_text(encoding="utf-8"))
     except (tomllib.TOMLDecodeError, UnicodeDecodeError) as err:
         raise InputError(path, None, f"not valid TOML: {err}") from None
+    except OSError as err:
+        raise InputError(path, None, f"cannot read the show file ({err.strerror or err})") from None
+
+
+def show_from_data(data: dict[str, Any], path: Path) -> Show:
+    """Validate a show file's parsed TOML (`path` names it in errors and anchors its relative paths)."""
     c = _Checker(path)
     sections = ("show", "pieces", "variation", "tempo", "bus", "control", "safety", "osc", "midi")
     top = c.table(data, "", {name: (lambda v, w: v, None if name == "pieces" else {}) for name in sections})

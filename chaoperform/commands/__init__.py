@@ -13,17 +13,19 @@ COMMANDS: dict[str, tuple[str, str]] = {
     "calibrate": ("calibrate", "measure a figure's servo zero offsets, directions and ranges (torque off, pose by hand)"),
     "check": ("check", "report joint-limit and self-collision violations of a piece on a figure, before and after "
                        "the gate"),
+    "conduct": ("conduct", "conduct an ensemble show: parts, show clock and cues for every figure's node over Zenoh"),
     "edit": ("edit", "review inserted corpus postures and edit the variation (discard, cut/copy/paste, bridge, fix, undo)"),
     "emulate": ("emulate", "serve an emulated servo bus on a pty (prints its path) until stopped"),
+    "node": ("node", "run one figure of an ensemble show: wait for a conductor's part over Zenoh, then perform it"),
     "perform": ("perform", "perform a show live on a servo figure (simulated by default), with OSC/MIDI/keyboard cues"),
     "plot-graph": ("plot_graph", "draw the corpus posture graph with the original's path and a record's bridges (PNG)"),
     "plot-attractor": ("plot_attractor", "draw the trajectory, generators, 3-D Voronoi labelling and a variation's "
                                          "itinerary to a PNG"),
     "preview": ("preview", "render a piece or variation on a figure to .mp4, .gif or a contact-sheet .png "
                            "(or the viewer)"),
+    "report": ("report", "write a self-contained HTML report (plots) of a show log"),
     "replay": ("replay", "play a show log back on any back end (through the safety gate again)"),
     "scan": ("scan", "list the servos answering on a Dynamixel or Feetech bus"),
-    "report": ("report", "write a self-contained HTML report (plots) of a show log"),
     "smooth": ("smooth", "bridge a variation's abrupt transitions with corpus postures (record + optional BVH)"),
     "figures": ("figures", "list the figures you can name: in ./robots, in the user directory, bundled"),
     "find-port": ("find_port", "list serial ports (USB vendor/product/serial) and find the adapter by unplugging it"),

@@ -114,9 +114,12 @@ def session_for(show: Show, figure, args: argparse.Namespace, settings: Settings
 
 
 def run(args: argparse.Namespace) -> int:
+    from chaoperform.ensemble.spec import is_ensemble
     from chaoperform.figure.definition import load_figure
     from chaoperform.live.piece import load_pieces
 
+    if is_ensemble(args.show):
+        return _ensemble(args)
     show = load_show(args.show)
     if args.duration is not None:
         show = replace(show, duration=None if args.duration == "endless" else args.duration)
@@ -154,3 +157,14 @@ def run(args: argparse.Namespace) -> int:
                           "skip": show.variation.skip, "step": show.variation.step,
                           "transient": show.variation.transient, "seed": show.variation.seed}}
     return run_session(session, board, make_driver, inputs, cleanup=lookahead.close)
+
+
+def _ensemble(args: argparse.Namespace) -> int:
+    """An ensemble show with every figure on this machine: one node process per figure, conducted from here."""
+    from chaoperform.ensemble.local import perform_here
+    from chaoperform.ensemble.spec import load_ensemble
+
+    if args.port or args.baud:
+        raise InputError("--port", None, "an ensemble names each figure's port in its [[figure]] table")
+    return perform_here(load_ensemble(args.show), duration=args.duration, osc_port=args.osc_port,
+                        osc=not args.no_osc, backend=args.backend, log=args.log)

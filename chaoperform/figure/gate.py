@@ -48,7 +48,6 @@ class SafeSetpoint:
             raise ValueError(f"setpoint was gated for figure {self.figure!r}, not {figure.name!r}")
         return dict(zip((int(i) for i in figure.ids), (int(t) for t in figure.to_ticks(self.angles))))
 
-
     def toward(self, other: "SafeSetpoint", max_step: np.ndarray) -> "SafeSetpoint":
         """The point of the segment from this setpoint to `other` (a later one of the same gate) that moves no
         joint by more than `max_step` (rad, per joint): `other` itself when within reach. The servos sweep that
@@ -62,6 +61,7 @@ class SafeSetpoint:
         if fraction >= 1.0:
             return other
         return _mint(self.angles + max(fraction, 0.0) * step, other.time, self.figure)
+
 
 def _mint(angles: np.ndarray, t: float | None, figure: str) -> SafeSetpoint:
     angles = np.array(angles, dtype=float)

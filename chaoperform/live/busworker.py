@@ -5,11 +5,13 @@ The control loop queues each tick's `SafeSetpoint` (it never blocks on the wire)
 is the only road to the bus. The worker is the last layer before the wire, and holds two rules:
 
 - No jump: no goal written to a servo differs from the previous goal written to it by more than its max
-  speed x the time since that write (capped at one control period), plus one tick of rounding. A worker that
-  fell behind (a slow read, a stalled bus) walks the queued setpoints in order, as far as that bound
-  reaches, stepping part of the way along the segment to the next one (`SafeSetpoint.toward`): every goal
-  lies on the path of consecutive gated setpoints, which the servos sweep anyway, so nothing unchecked by
-  the gate is posed. A "goals" command is a reset (arming, torque off) and is written as given.
+  speed x the time since that write (capped at CATCH_UP_PERIODS control periods), plus one tick of rounding.
+  A worker that fell behind (a slow read, a stalled bus) walks the queued setpoints in order, as far as that
+  bound reaches (a lag of a tick or two is made up), stepping part of the way along the segment to the next
+  one (`SafeSetpoint.toward`): every goal lies on the path of consecutive gated setpoints, which the servos
+  sweep anyway. More than MAX_LAG_TICKS behind, the oldest queued setpoints are cut and the goal steps
+  straight toward the next one kept, still within the bound: a lag at full speed could never be made up,
+  and a stop must not wait behind it. A "goals" command is a reset (arming, torque off), written as given.
 - Writes first: one SYNC_WRITE per tick (no reply); a state read every `state_every` ticks is one quick
   attempt (`Bus.read_state(timeout_ms=...)`, about one period), never retried in the tick and never
   waited for while the line settles after a failure: a lost or corrupt reply is skipped and the read tried
@@ -36,6 +38,8 @@ from chaoperform.figure.gate import SafeSetpoint
 
 PATH_SECONDS = 2.0      # queued setpoints kept while behind (the runtime stops a show long before)
 SPEED_TOLERANCE = 1e-6  # relative: a setpoint the gate let through at exactly max speed is not cut short
+CATCH_UP_PERIODS = 3     # a worker behind by a tick or two catches up (still within max speed x elapsed)
+MAX_LAG_TICKS = 2        # queued setpoints the worker may be behind; older ones are cut (stop latency stays bounded)
 
 
 @dataclass(frozen=True)
@@ -75,6 +79,7 @@ class BusWorker:
         self.errors = 0          # bus errors seen (retried or not)
         self.superseded = 0      # setpoints that arrived before the previous one was written
         self.writes = 0
+        self.cut_behind = 0      # queued setpoints cut because the worker was MAX_LAG_TICKS behind
         self.step_limited = 0    # writes that stopped short of the newest setpoint (the no-jump bound)
         self.read_failures = 0   # state reads lost (timeout, corrupt reply), skipped and tried again
         self.longest_gap_s = 0.0  # longest time between two goal writes while setpoints were coming
@@ -188,7 +193,7 @@ class BusWorker:
                 target, tick = self._path[-1]
                 self._path.clear()
             else:
-                elapsed = min(now - self._last_sent, self.period) * (1.0 + SPEED_TOLERANCE)
+                elapsed = min(now - self._last_sent, CATCH_UP_PERIODS * self.period) * (1.0 + SPEED_TOLERANCE)
                 target, tick = self._reach(self.max_speed * elapsed)
         if self._stepping and not self.stale:
             self.longest_gap_s = max(self.longest_gap_s, now - self._last_sent)
@@ -203,6 +208,10 @@ class BusWorker:
     def _reach(self, budget: np.ndarray) -> tuple[SafeSetpoint, int]:
         """Consume queued setpoints within `budget` (rad per joint) of the last write; step toward the next."""
         origin = self._last.angles
+        if len(self._path) > MAX_LAG_TICKS:       # never lag further: cut across the oldest queued setpoints
+            self.cut_behind += len(self._path) - MAX_LAG_TICKS
+            for _ in range(len(self._path) - MAX_LAG_TICKS):
+                self._path.popleft()
         target, tick = self._last, self._path[0][1]
         while self._path and np.all(np.abs(self._path[0][0].angles - origin) <= budget):
             target, tick = self._path.popleft()

@@ -83,6 +83,7 @@ class Pacer:
         self.max_ns = 0
         self.last_late_ns = 0
         self.t0_ns = 0
+        self.phase_ns = 0
         self.k = 0
 
     def start(self, now_ns: int | None = None) -> int:
@@ -93,7 +94,12 @@ class Pacer:
 
     @property
     def next_deadline_ns(self) -> int:
-        return self.t0_ns + self.k * self.period_ns
+        return self.t0_ns + self.phase_ns + self.k * self.period_ns
+
+    def align(self, anchor_ns: int) -> None:
+        """Shift the tick grid (not the time origin) so that `anchor_ns` falls on a tick: nodes of an ensemble
+        sample their parts at the same show-clock instants. The tick under way moves by less than a period."""
+        self.phase_ns = (anchor_ns - self.t0_ns) % self.period_ns
 
     def wait(self) -> int:
         """Block until the next deadline; return the actual start time (ns) of the tick."""

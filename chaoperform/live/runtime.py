@@ -209,6 +209,7 @@ class Runtime:
     # --- the loop ----------------------------------------------------------------------------------
     def run(self) -> Summary:
         wall0, cpu0 = time.perf_counter(), time.process_time()
+        self._event("servo_protection", changes=self.bus.configure_protection(self.figure))
         present = self._read_present()
         self._check_start(present)
         first = np.asarray(self.driver.first_pose(), dtype=float)
@@ -216,12 +217,12 @@ class Runtime:
         previous = self._install_signals()
         try:
             self._arm(present, 0.0).wait(2.0)
-            self._soft_start(first, 0.0)
             rt = make_realtime(self.s.realtime)
             self.realtime_note = rt.note
             if rt.fifo:
                 helpers = promote_threads(t for t in threading.enumerate() if t is not threading.current_thread())
                 self.realtime_note += f"; {helpers} helper threads FIFO {RT_PRIORITY - 10}"
+            self._soft_start(first, 0.0)      # after the set-up pauses above: the status watch starts here
             t0 = self.pacer.start()
             self.log.record("event", 0.0, event="clock", note=rt.note, monotonic_t0=t0 * 1e-9)
             while self.phase != "done":

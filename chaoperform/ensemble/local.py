@@ -1,0 +1,61 @@
+"""A whole ensemble on one machine: `perform ENSEMBLE_SHOW` starts one node process per figure and conducts them.
+
+The nodes are separate processes (`python -m chaoperform node`), exactly as they would run on separate
+controllers, connected to the conductor on a free TCP port of 127.0.0.1; their output goes to
+`<log folder>/<show key>.<node>.out`. Whatever ends the conductor, the nodes are waited for (bounded) and
+any still running is stopped with SIGINT (their safe stop), then killed.
+"""
+
+from __future__ import annotations
+
+import os
+import signal
+import socket
+import subprocess
+import sys
+from pathlib import Path
+
+from chaoperform.ensemble.conductor import Conductor
+from chaoperform.ensemble.spec import Ensemble
+
+NODE_EXIT_TIMEOUT_S = 40.0
+
+
+def free_tcp_port() -> int:
+    with socket.socket(socket.AF_INET, socket.SOCK_STREAM) as s:
+        s.bind(("127.0.0.1", 0))
+        return s.getsockname()[1]
+
+
+def perform_here(ensemble: Ensemble, *, duration: float | None | str = None, osc_port: int | None = None,
+                 osc: bool = True, backend: str | None = None, log: Path | None = None) -> int:
+    """Run every figure's node here and conduct them; returns the conductor's exit code."""
+    endpoint = f"tcp/127.0.0.1:{free_tcp_port()}"
+    conductor = Conductor(ensemble, listen=(endpoint,), osc_port=osc_port, osc=osc, log=log)
+    if duration is not None:
+        conductor.duration = None if duration == "endless" else float(duration)
+    folder = conductor.log_path.parent
+    folder.mkdir(parents=True, exist_ok=True)
+    processes: list[tuple[str, subprocess.Popen, object]] = []
+    try:
+        for part in ensemble.parts.values():
+            out = open(folder / f"{ensemble.spec.key}.{part.node}.out", "w", encoding="utf-8")   # noqa: SIM115
+            command = [sys.executable, "-m", "chaoperform", "node", "--name", part.node, "--connect", endpoint,
+                       "--show", ensemble.spec.key, "--wait", str(ensemble.spec.join_timeout)]
+            if backend is not None:
+                command += ["--backend", backend]
+            processes.append((part.node, subprocess.Popen(command, stdout=out, stderr=subprocess.STDOUT,
+                                                          env={**os.environ, "PYTHONUNBUFFERED": "1"}), out))
+        return conductor.run()
+    finally:
+        for name, process, out in processes:
+            try:
+                process.wait(NODE_EXIT_TIMEOUT_S)
+            except subprocess.TimeoutExpired:
+                process.send_signal(signal.SIGINT)
+                try:
+                    process.wait(NODE_EXIT_TIMEOUT_S)
+                except subprocess.TimeoutExpired:
+                    process.kill()
+                    process.wait()
+            out.close()

@@ -1,0 +1,392 @@
+"""A node: owns one figure's bus, gate, planner and safety state machine, and performs the part a conductor offers.
+
+`chaoperform node --name NAME` opens a Zenoh session and answers part offers on
+`chaoperform/*/node/NAME/part`. It accepts the first valid offer (a part for the figure this node owns, from
+a show file it has itself, byte for byte) and refuses every later conductor. Then it performs exactly as
+`perform` does — the same runtime, soft start, gate and stop logic — with the conductor as its cue input:
+cues are validated by the show's rules like OSC cues, timed cues take effect at their show time, a stop at
+once. Without the conductor for LOST_AFTER_S the node holds; after `conductor_timeout` it stops by itself.
+"""
+
+from __future__ import annotations
+
+import queue
+import threading
+import time
+from dataclasses import dataclass, replace
+from pathlib import Path
+from typing import Any
+
+from chaoperform.ensemble.clock import ClockEstimate
+from chaoperform.ensemble.spec import Ensemble, Part, load_ensemble
+from chaoperform.chaos.stream import VariationStream
+from chaoperform.ensemble.timing import DivergingStream, ShowClockDriver, ShowStart, divergent_kick
+from chaoperform.ensemble.transport import ShowKeys, config, decode, encode, keys
+from chaoperform.errors import InputError
+from chaoperform.live.cues.base import Cue, CueBoard
+from chaoperform.live.cues.rules import CueRules, Refused, attractor_extent, rules_for
+
+LOST_AFTER_S = 1.0        # no heartbeat for this long: the conductor is lost, hold
+STATUS_EVERY_S = 0.2      # status is published this often, and at once on a change of phase
+WATCH_EVERY_S = 0.05
+CANON_FRACTION = 0.05     # a canon's re-seed: this fraction of the attractor's first-coordinate extent (x 1, 2, 4 ...)
+
+
+@dataclass(frozen=True)
+class Offer:
+    conductor: str
+    ensemble: Ensemble
+    part: Part
+
+    @property
+    def keys(self) -> ShowKeys:
+        return keys(self.ensemble.spec.key)
+
+
+@dataclass(frozen=True)
+class Hardware:
+    """The node's own bus, overriding what the show file says for its figure."""
+
+    backend: str | None = None
+    port: str | None = None
+    baud: int | None = None
+
+
+class PartDesk:
+    """Answers part offers: validates each against the node's own copy of the show, keeps the first conductor."""
+
+    def __init__(self, name: str, show_key: str | None = None) -> None:
+        self.name = name
+        self.show_key = show_key
+        self.accepted: Offer | None = None
+        self.offers: queue.Queue[Offer] = queue.Queue()
+        self._lock = threading.Lock()
+
+    def answer(self, query) -> None:
+        try:
+            offer = self.check(str(query.key_expr), query.payload.to_bytes() if query.payload is not None else b"")
+            reply = {"accepted": True, "node": self.name}
+        except (ValueError, InputError, KeyError, TypeError) as err:
+            offer, reply = None, {"accepted": False, "node": self.name, "reason": str(err)}
+        query.reply(query.key_expr, encode(reply))
+        if offer is not None:
+            self.offers.put(offer)
+
+    def check(self, key: str, payload: bytes) -> Offer | None:
+        """The offer, or None when it repeats the accepted one; ValueError/InputError says why it is refused."""
+        data = decode(payload)
+        conductor, show_key = str(data["conductor"]), key.split("/")[1]
+        with self._lock:
+            if self.accepted is not None:
+                if self.accepted.conductor != conductor:
+                    raise ValueError(f"node {self.name!r} already performs for conductor {self.accepted.conductor}")
+                return None
+        if self.show_key is not None and show_key != self.show_key:
+            raise ValueError(f"node {self.name!r} only joins show {self.show_key!r}")
+        ensemble = _local_show(data)
+        if ensemble.digest != data["digest"]:
+            raise ValueError(f"this node's copy of {ensemble.show.path.name} differs from the conductor's "
+                             "(copy the same show folder to every controller)")
+        if ensemble.spec.key != show_key:
+            raise ValueError(f"the show's key is {ensemble.spec.key!r}, the offer came on {show_key!r}")
+        part = Part.from_json(data["part"])
+        if part.node != self.name:
+            raise ValueError(f"part {part.name!r} belongs to node {part.node!r}, this is {self.name!r}")
+        if ensemble.parts.get(part.name) != part:
+            raise ValueError(f"part {part.name!r} is not the one the show file gives")
+        offer = Offer(conductor, ensemble, part)
+        with self._lock:
+            if self.accepted is not None and self.accepted.conductor != conductor:
+                raise ValueError(f"node {self.name!r} already performs for conductor {self.accepted.conductor}")
+            self.accepted = offer
+        return offer
+
+
+def _local_show(data: dict[str, Any]) -> Ensemble:
+    tried = [str(data["show"]), str(data["name"])]
+    for candidate in tried:
+        try:
+            return load_ensemble(candidate)
+        except InputError:
+            continue
+    raise ValueError(f"no show {tried[-1]!r} on this node (tried {', '.join(tried)})")
+
+
+class ConductorLink:
+    """The node's cue input: the conductor's cues, start time and heartbeats in; status out."""
+
+    description = "conductor (Zenoh)"
+
+    def __init__(self, session, offer: Offer, board: CueBoard, rules: CueRules, driver: ShowClockDriver,
+                 clock: ClockEstimate, start: ShowStart) -> None:
+        self.session = session
+        self.offer = offer
+        self.keys = offer.keys
+        self.name = offer.part.node
+        self.board = board
+        self.rules = rules
+        self.driver = driver
+        self.clock = clock
+        self.start_time = start
+        self.timeout = offer.ensemble.spec.conductor_timeout
+        self.runtime = None
+        self.heard = time.perf_counter()
+        self.lost = False
+        self.exit_code: int | None = None
+        self._declared: list[Any] = []
+        self._stop = threading.Event()
+        self._threads: list[threading.Thread] = []
+        self._publisher = None
+        self._token = None
+
+    def attach(self, runtime) -> None:
+        self.runtime = runtime
+        self.driver.align = runtime.pacer.align
+
+    def start(self) -> None:
+        import zenoh
+
+        s = self.session
+        self._publisher = s.declare_publisher(self.keys.status(self.name),
+                                              congestion_control=zenoh.CongestionControl.BLOCK)
+        self._declared += [
+            s.declare_subscriber(self.keys.cue, self._on_cue),
+            s.declare_subscriber(self.keys.start, self._on_start),
+            s.declare_subscriber(self.keys.heartbeat, self._on_heartbeat),
+            s.liveliness().declare_subscriber(self.keys.conductor_alive, self._on_conductor),
+        ]
+        self._token = s.liveliness().declare_token(self.keys.alive(self.name))
+        for target, name in ((self._watch, "conductor-watch"), (self._report, "status")):
+            thread = threading.Thread(target=target, name=name, daemon=True)
+            thread.start()
+            self._threads.append(thread)
+
+    def close(self) -> None:
+        """The show is over: no more cues or reports (`leave` says goodbye once the exit code is known)."""
+        self._stop.set()
+        for thread in self._threads:
+            thread.join(2.0)
+        for declared in reversed(self._declared):
+            declared.undeclare()
+        self._declared.clear()
+
+    def leave(self, exit_code: int) -> None:
+        """The final status with the exit code, then the liveliness token goes."""
+        self.exit_code = int(exit_code)
+        self.publish(final=True)
+        if self._token is not None:
+            self._token.undeclare()
+        if self._publisher is not None:
+            self._publisher.undeclare()
+        self._token = self._publisher = None
+
+    # --- from the conductor (Zenoh callback threads) -----------------------------------------------
+    def _ours(self, payload: bytes) -> dict[str, Any] | None:
+        try:
+            data = decode(payload)
+        except ValueError:
+            return None
+        return data if data.get("conductor") == self.offer.conductor else None
+
+    def _on_heartbeat(self, sample) -> None:
+        if self._ours(sample.payload.to_bytes()) is not None:
+            self.heard = time.perf_counter()
+
+    def _on_conductor(self, sample) -> None:
+        import zenoh
+
+        if sample.kind == zenoh.SampleKind.DELETE:
+            self.heard = min(self.heard, time.perf_counter() - LOST_AFTER_S)
+
+    def _on_start(self, sample) -> None:
+        data = self._ours(sample.payload.to_bytes())
+        if data is None or self.start_time.local_ns is not None:
+            return
+        at, duration = data.get("start"), data.get("duration")
+        if not isinstance(at, int) or isinstance(at, bool):
+            return
+        if isinstance(duration, (int, float)) and not isinstance(duration, bool) and 0 < duration < 1e7:
+            self.driver.duration = float(duration)
+        elif duration is None:
+            self.driver.duration = None
+        self.start_time.set(self.clock.to_local(at))
+
+    def _on_cue(self, sample) -> None:
+        data = self._ours(sample.payload.to_bytes())
+        if data is None or data.get("target") not in ("*", self.offer.part.name):
+            return
+        name, raw, source = data.get("name"), data.get("value"), f"conductor {self.offer.conductor}"
+        if not isinstance(name, str):
+            return
+        if name == "stop":
+            self.board.post(Cue("stop", None, source))
+            return
+        try:
+            value = self.rules.value(name, raw)
+        except Refused as why:
+            self.board.refuse(name, raw, source, str(why))
+            return
+        cue = Cue(name, value, source)
+        at = data.get("at")
+        if isinstance(at, int) and not isinstance(at, bool):
+            self.driver.schedule(cue, at)
+        self.board.post(cue)
+
+    # --- the node's own threads --------------------------------------------------------------------
+    def _watch(self) -> None:
+        """Hold when the conductor falls silent; stop when it stays silent for conductor_timeout."""
+        while not self._stop.wait(WATCH_EVERY_S):
+            silent = time.perf_counter() - self.heard
+            if silent >= LOST_AFTER_S and not self.lost:
+                self.lost = True
+                self.board.post(Cue("hold", None, f"conductor lost ({silent:.1f} s silent)"))
+            elif silent < LOST_AFTER_S:
+                self.lost = False
+            if silent >= self.timeout and not self.board.stop_requested:
+                self.board.post(Cue("stop", None, f"conductor lost for {silent:.1f} s"))
+
+    def _report(self) -> None:
+        phase = None
+        next_at = 0.0
+        while not self._stop.wait(WATCH_EVERY_S):
+            current = getattr(self.runtime, "phase", "loading")
+            if current != phase or time.perf_counter() >= next_at:
+                phase = current
+                next_at = time.perf_counter() + STATUS_EVERY_S
+                self.publish()
+
+    def publish(self, final: bool = False) -> None:
+        if self._publisher is None:
+            return
+        self._publisher.put(encode(self.status(final)))
+
+    def status(self, final: bool = False) -> dict[str, Any]:
+        r = self.runtime
+        out: dict[str, Any] = {"node": self.name, "figure": self.offer.part.name, "final": final,
+                               "conductor_lost": self.lost, "exit_code": self.exit_code}
+        if r is None:
+            return {**out, "phase": "loading"}
+        d = self.driver.status()
+        late = r.pacer.stats(window=1000)
+        states = list(r.worker.states.values())
+        return {
+            **out, "phase": r.phase, "show_time": d.get("show_time"), "ready": d.get("ready"),
+            "piece": d.get("piece"), "keyframe": d.get("keyframe"), "tempo": d.get("tempo"),
+            "lateness_p99_us": late["p99_us"], "lateness_max_us": late["max_us"], "missed": late["missed"],
+            "temperature_max": max((s.temperature for s in states), default=None),
+            "load_max": max((abs(s.load) for s in states), default=None),
+            "fault": r.fault, "stop_reason": r.stop_reason,
+            "stop_kind": r.stop_kind.value if getattr(r, "stop_kind", None) is not None else None,
+        }
+
+
+def node_show(ensemble: Ensemble, part: Part):
+    """The single-figure show this part performs (its figure, piece, system and perturbation)."""
+    show = ensemble.show
+    variation = replace(show.variation, system=part.system)
+    if part.perturbation is not None:
+        variation = replace(variation, perturbation=part.perturbation, faithful_for=None)
+    return replace(show, figure=part.figure, opening=part.piece, variation=variation, duration=None,
+                   log=show.log.with_name(f"{show.log.name.removesuffix('.log.jsonl')}.{part.name}.log.jsonl"),
+                   preview=None, keys=False)
+
+
+def run_node(name: str, *, listen: tuple[str, ...] = (), connect: tuple[str, ...] = (),
+             zenoh_config: Path | None = None, show_key: str | None = None, hardware: Hardware = Hardware(),
+             wait_s: float | None = None, log: Path | None = None, announce=print) -> int:
+    """Wait for a part, perform it, return the exit code."""
+    import zenoh
+
+    from chaoperform.live.outcome import ExitCode
+
+    session = zenoh.open(config(listen=listen, connect=connect, file=zenoh_config))
+    desk = PartDesk(name, show_key)
+    offers = session.declare_queryable(f"chaoperform/*/node/{name}/part", desk.answer)
+    try:
+        announce(f"node {name!r} waiting for a conductor "
+                 f"({', '.join(listen) and 'listening on ' + ', '.join(listen)}"
+                 f"{', '.join(connect) and 'connecting to ' + ', '.join(connect)})", flush=True)
+        deadline = None if wait_s is None else time.monotonic() + wait_s
+        offer = None
+        while offer is None:
+            try:
+                offer = desk.offers.get(timeout=0.2)
+            except queue.Empty:
+                if deadline is not None and time.monotonic() > deadline:
+                    announce(f"chaoperform: node {name!r}: no conductor offered a part within {wait_s:g} s")
+                    return ExitCode.PROTECTIVE
+        announce(f"node {name!r} performs {offer.part.name!r} of {offer.ensemble.show.title!r} "
+                 f"for conductor {offer.conductor}", flush=True)
+        try:
+            return _perform(session, offer, hardware, log)
+        except InputError as err:        # the part cannot be performed here: tell the conductor, then exit 2
+            session.put(offer.keys.status(name), encode({"node": name, "figure": offer.part.name, "final": True,
+                                                         "phase": "failed", "error": str(err),
+                                                         "exit_code": int(ExitCode.INPUT)}))
+            announce(f"chaoperform: error: {err}")
+            return ExitCode.INPUT
+    except KeyboardInterrupt:
+        return ExitCode.INTERRUPTED
+    finally:
+        offers.undeclare()
+        session.close()
+
+
+def _perform(session, offer: Offer, hardware: Hardware, log: Path | None) -> int:
+    from chaoperform.commands.perform import settings_for
+    from chaoperform.figure.definition import load_figure
+    from chaoperform.live.driver import PieceDriver
+    from chaoperform.live.lookahead import Lookahead
+    from chaoperform.live.outcome import ExitCode
+    from chaoperform.live.piece import load_pieces
+    from chaoperform.live.session import Session, run_session
+
+    part = offer.part
+    show = node_show(offer.ensemble, part)
+    figure = load_figure(part.figure)
+    clock = ClockEstimate(session, offer.keys.clock)
+    while not clock.ready:
+        clock.round()
+    clock.start()
+    pieces = load_pieces(show, figure)
+    if part.diverge_at is not None:
+        source = pieces[part.piece]
+        v = show.variation
+        by = part.diverge_by
+        if by is None:
+            by = CANON_FRACTION * attractor_extent(v.systems[part.system], v.params, v.step, v.transient, v.skip)
+        kick = divergent_kick(lambda: VariationStream(source.partition, source.perturbation), part.diverge_at, by,
+                              v.systems[part.system].dimension)
+        source.stream = DivergingStream(source.stream, part.diverge_at, kick)
+    rules = rules_for(show)
+    board = CueBoard()
+    start = ShowStart()
+    lookahead = Lookahead(pieces, show.opening, show.control.lookahead)
+    lookahead.start()
+    drivers: list[ShowClockDriver] = []
+
+    def make_driver(log_, gate) -> ShowClockDriver:
+        inner = PieceDriver(figure, lookahead, show.tempo, show.control.rate_hz, log_, part.system,
+                            limits=(gate.lower, gate.upper))
+        drivers.append(ShowClockDriver(inner, start, offer.ensemble.show.duration, clock.to_local))
+        link.driver = drivers[-1]
+        return drivers[-1]
+
+    link = ConductorLink(session, offer, board, rules, None, clock, start)   # type: ignore[arg-type]
+    backend = hardware.backend or part.backend
+    settings = settings_for(show, figure)
+    session_spec = Session(f"{show.title} / {part.name}", figure, backend, hardware.port or part.port,
+                           hardware.baud or part.baud, log or show.log, None, settings)
+    session_spec.header = {"show": str(show.path), "ensemble": offer.ensemble.spec.key, "part": part.to_json(),
+                           "conductor": offer.conductor}
+
+    def cleanup() -> None:
+        lookahead.close()
+        clock.close()
+
+    code = ExitCode.PROTECTIVE
+    try:
+        code = run_session(session_spec, board, make_driver, [link], cleanup=cleanup)
+    finally:
+        link.leave(code)
+    return code
