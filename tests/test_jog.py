@@ -43,11 +43,16 @@ def jog(monkeypatch, figure_file, port: str, script: str, *extra: str) -> int:
 def assert_goals_slow_and_inside(emu, figure, own=None) -> None:
     """Every stored goal within the jog speed and inside the figure's own limits (`own`: the figure without its
     calibration, when it has one)."""
-    audit = audit_goals(emu.events, jog_figure(figure, own or figure, SPEED), 1.0 / RATE)
+    jogged = jog_figure(figure, own or figure, SPEED)
+    audit = audit_goals(emu.events, jogged, 1.0 / RATE)
     assert min(audit.writes.values()) > 10
-    assert audit.over_bound == 0 and audit.outside_limits == 0
-    fast = audit_goals(emu.events, jog_figure(figure, own or figure, SPEED / 4), 1.0 / RATE)
-    assert fast.over_bound > 0                        # the check sees speed: the jog did move at about SPEED
+    ticks_per_s = SPEED / TICK_RAD
+    fast = [(servo_id, round(t1 - t0, 4), g0, g1) for servo_id, ws in goal_writes(emu.events).items()
+            for (t0, g0), (t1, g1) in zip(ws, ws[1:]) if abs(g1 - g0) > ticks_per_s * (t1 - t0 + 1.0 / RATE) + 1]
+    assert audit.over_bound == 0, f"steps over the jog speed (id, dt, from, to): {fast}"
+    assert audit.outside_limits == 0
+    slower = audit_goals(emu.events, jog_figure(figure, own or figure, SPEED / 4), 1.0 / RATE)
+    assert slower.over_bound > 0                        # the check sees speed: the jog did move at about SPEED
 
 
 def test_jog_sets_and_writes_limits_slowly_through_the_gate_on_dynamixel(tmp_path, monkeypatch, capsys):
