@@ -231,7 +231,11 @@ def load_show(path: str | Path) -> Show:
     if not path.is_file():
         known = ", ".join(found.name for found in available(Kind.SHOW))
         raise InputError(path, None, f"no such show file (shows by name: {known})")
-    return show_from_data(read_toml(path), path)
+    data = read_toml(path)
+    if isinstance(data.get("figure"), list):
+        raise InputError(path, "figure", "an ensemble show ([[figure]] tables): run it with `chaoperform perform` "
+                                         "(every figure here) or `chaoperform conduct` (nodes elsewhere)")
+    return show_from_data(data, path)
 
 
 def read_toml(path: Path) -> dict[str, Any]:

@@ -8,6 +8,7 @@ import sys
 import pytest
 
 from chaoperform.errors import InputError
+from chaoperform.ensemble.spec import is_ensemble, load_ensemble
 from chaoperform.show import load_show
 from tests.conftest import REPO
 
@@ -27,7 +28,7 @@ def test_bundled_shows_load():
     names = {p.stem for p in SHOWS}
     assert {"demo", "salsa", "port_de_bras", "hexapod"} <= names
     for path in SHOWS:
-        show = load_show(path)
+        show = load_ensemble(path).show if is_ensemble(path) else load_show(path)
         assert show.pieces and show.opening in show.pieces
         for piece in show.pieces.values():
             assert piece.source.is_file() and piece.attribution

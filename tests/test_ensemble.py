@@ -1,0 +1,168 @@
+"""Ensemble parts: show-file validation, the node's part desk, the show clock, canons, and Zenoh authentication."""
+
+from __future__ import annotations
+
+import json
+import subprocess
+import sys
+import time
+from pathlib import Path
+
+import numpy as np
+import pytest
+
+from chaoperform.ensemble.local import free_tcp_port
+from chaoperform.ensemble.node import PartDesk
+from chaoperform.ensemble.spec import load_ensemble
+from chaoperform.ensemble.transport import encode
+from chaoperform.errors import InputError
+from tests.conftest import REPO
+
+zenoh = pytest.importorskip("zenoh")
+TRIO = REPO / "shows" / "trio.toml"
+
+
+def variant(tmp_path: Path, old: str, new: str) -> Path:
+    text = TRIO.read_text().replace("pieces/port_de_bras.poses.json",
+                                    (REPO / "shows" / "pieces" / "port_de_bras.poses.json").as_posix())
+    assert old in text
+    path = tmp_path / "trio.toml"
+    path.write_text(text.replace(old, new, 1))
+    return path
+
+
+def test_the_bundled_trio_loads():
+    ensemble = load_ensemble(TRIO)
+    assert list(ensemble.parts) == ["lead", "unison", "canon"]
+    lead, unison, canon = ensemble.parts.values()
+    assert unison.follows == "lead" and (unison.piece, unison.system, unison.perturbation) == (
+        lead.piece, lead.system, lead.perturbation)
+    assert canon.follows == "lead" and canon.diverge_at == 8
+    assert ensemble.spec.listen == ("tcp/127.0.0.1:7447",) and not ensemble.spec.multicast
+
+
+@pytest.mark.parametrize(("old", "new", "field"), [
+    ('name = "canon"', 'name = "canon"\nbogus = 1', "figure[2].bogus"),
+    ("diverge_at = 8", "", "figure[2].diverge_at"),
+    ('unison = "lead"', 'unison = "nobody"', "figure[1].unison"),
+    ('name = "unison"', 'name = "lead"', "figure[1].name"),
+    ('name = "canon"', 'name = "canon"\nnode = "lead"', "figure[2].node"),
+    ('listen = "tcp/127.0.0.1:7447"', 'listen = "127.0.0.1:7447"', "ensemble.listen"),
+    ('name = "lead"', 'name = "lead/../x"', "figure[0].name"),
+    ('unison = "lead"', 'unison = "lead"\nsystem = "rossler"', "figure[1].unison"),
+    ("conductor_timeout = 3.0", "conductor_timeout = -1", "ensemble.conductor_timeout"),
+])
+def test_a_bad_field_is_one_line_naming_it(tmp_path, old, new, field):
+    path = variant(tmp_path, old, new)
+    with pytest.raises(InputError) as err:
+        load_ensemble(path)
+    assert err.value.field == field
+    proc = subprocess.run([sys.executable, "-m", "chaoperform", "conduct", str(path)], capture_output=True, text=True,
+                          timeout=120)
+    assert proc.returncode == 2
+    assert len(proc.stderr.strip().splitlines()) == 1 and field in proc.stderr
+
+
+def offer(ensemble, part: str, conductor: str = "c1", digest: str | None = None) -> bytes:
+    show = ensemble.show
+    return encode({"conductor": conductor, "show": str(show.path), "name": show.path.name,
+                   "digest": digest or ensemble.digest, "part": ensemble.parts[part].to_json()})
+
+
+def test_a_node_accepts_its_own_part_from_one_conductor_only():
+    ensemble = load_ensemble(TRIO)
+    desk = PartDesk("lead")
+    key = "chaoperform/trio/node/lead/part"
+    with pytest.raises(ValueError, match="belongs to node 'unison'"):
+        desk.check(key, offer(ensemble, "unison"))
+    with pytest.raises(ValueError, match="differs from the conductor's"):
+        desk.check(key, offer(ensemble, "lead", digest="0" * 64))
+    with pytest.raises(ValueError, match="key is 'trio'"):
+        desk.check("chaoperform/other/node/lead/part", offer(ensemble, "lead"))
+    accepted = desk.check(key, offer(ensemble, "lead"))
+    assert accepted is not None and accepted.part.name == "lead"
+    assert desk.check(key, offer(ensemble, "lead")) is None          # the same conductor again: already ours
+    with pytest.raises(ValueError, match="already performs for conductor c1"):
+        desk.check(key, offer(ensemble, "lead", conductor="c2"))
+
+
+def test_a_tampered_part_is_refused():
+    ensemble = load_ensemble(TRIO)
+    data = json.loads(offer(ensemble, "lead"))
+    data["part"]["backend"] = "dynamixel"
+    with pytest.raises(ValueError, match="not the one the show file gives"):
+        PartDesk("lead").check("chaoperform/trio/node/lead/part", encode(data))
+
+
+def test_the_show_clock_estimate_is_close_on_one_machine():
+    from chaoperform.ensemble.clock import ClockEstimate, serve_clock
+    from chaoperform.ensemble.transport import config
+
+    endpoint = f"tcp/127.0.0.1:{free_tcp_port()}"
+    with zenoh.open(config(listen=[endpoint])) as conductor, zenoh.open(config(connect=[endpoint])) as node:
+        queryable = serve_clock(conductor, "chaoperform/t/clock")
+        clock = ClockEstimate(node, "chaoperform/t/clock", timeout=5.0)
+        deadline = time.monotonic() + 30
+        while len(clock.rounds) < 5 and time.monotonic() < deadline:
+            clock.round()
+        assert len(clock.rounds) == 5
+        # one machine, one CLOCK_MONOTONIC: the true offset is 0, within the measured round-trip bound
+        assert abs(clock.offset_ns) <= max(clock.error_bound_ns, 2e5)
+        now = time.perf_counter_ns()
+        assert abs(clock.to_local(clock.to_conductor(now)) - now) <= 1
+        clock.close()
+        queryable.undeclare()
+
+
+def test_a_canon_plays_the_lead_then_its_own_variation():
+    from chaoperform.chaos.integrate import Sampling
+    from chaoperform.chaos.partition import AttractorPartition
+    from chaoperform.chaos.stream import VariationStream
+    from chaoperform.chaos.systems import get_system
+    from chaoperform.ensemble.timing import DivergingStream, divergent_kick
+
+    partition = AttractorPartition(12, Sampling(get_system("lorenz"), {}, 0.01, 1000, 8))
+    lead = VariationStream(partition, 1e-3).take(40).tolist()
+    for at in (3, 6, 9):
+        kick = divergent_kick(lambda: VariationStream(partition, 1e-3), at, 1.0, 3)
+        canon = DivergingStream(VariationStream(partition, 1e-3), at, kick)
+        played = [next(canon) for _ in range(40)]
+        assert played[:at] == lead[:at] and played[at] != lead[at]
+
+
+def wait_until(predicate, timeout: float = 20.0) -> bool:
+    deadline = time.monotonic() + timeout
+    while time.monotonic() < deadline:
+        if predicate():
+            return True
+        time.sleep(0.05)
+    return False
+
+
+def test_with_authentication_an_unknown_peer_cannot_cue(tmp_path):
+    """The conductor's Zenoh config from [ensemble.auth]: a node with the right password gets through, a peer
+    without credentials (or with a wrong password) is never connected, so its cue never arrives."""
+    from chaoperform.ensemble.conductor import Conductor
+    from chaoperform.ensemble.transport import config
+
+    (tmp_path / "nodes.txt").write_text("node1:n1pass\n")
+    path = variant(tmp_path, "[ensemble]", '[ensemble.auth]\nuser = "conductor"\npassword = "cpass"\n'
+                                           'dictionary_file = "nodes.txt"\n\n[ensemble]')
+    ensemble = load_ensemble(path)
+    endpoint = f"tcp/127.0.0.1:{free_tcp_port()}"
+    security = Conductor(ensemble)._security()
+    assert security["transport/auth/usrpwd"]["dictionary_file"].endswith("nodes.txt")
+    received: list[bytes] = []
+    with zenoh.open(config(listen=[endpoint], extra=security)) as conductor:
+        sub = conductor.declare_subscriber("chaoperform/trio/cue", lambda s: received.append(s.payload.to_bytes()))
+        peers = {"anonymous": {}, "wrong": {"transport/auth/usrpwd": {"user": "node1", "password": "nope"}},
+                 "node1": {"transport/auth/usrpwd": {"user": "node1", "password": "n1pass"}}}
+        for name, extra in peers.items():
+            with zenoh.open(config(connect=[endpoint], extra=extra)) as peer:
+                connected = wait_until(lambda: bool(list(peer.info.peers_zid())), 5.0 if name != "node1" else 20.0)
+                assert connected == (name == "node1"), name
+                peer.put("chaoperform/trio/cue", name.encode())
+                if name == "node1":
+                    assert wait_until(lambda: b"node1" in received)
+        sub.undeclare()
+    assert received == [b"node1"]
