@@ -95,6 +95,7 @@ class Conductor:
         from chaoperform.live.cues.rules import rules_for
         from chaoperform.live.log import ShowLog
 
+        self._cpu0, self._wall0 = time.process_time(), time.perf_counter()
         show = self.ensemble.show
         self.rules = rules_for(show)
         self.log = ShowLog(self.log_path, {"title": show.title, "ensemble": self.spec.key, "conductor": self.id,
@@ -140,7 +141,8 @@ class Conductor:
             for item in reversed(declared):
                 item.undeclare()
             session.close()
-            self._record("summary", nodes={n: v.status for n, v in self.nodes.items()})
+            self._record("summary", nodes={n: v.status for n, v in self.nodes.items()},
+                         cpu_s=round(time.process_time() - self._cpu0, 3), wall_s=round(time.perf_counter() - self._wall0, 3))
             self.log.close()
 
     def _join(self, session) -> bool:
