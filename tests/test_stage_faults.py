@@ -1,8 +1,8 @@
 """Stage faults against a running `perform` (a subprocess) on emulated Dynamixel and Feetech buses.
 
 Each case starts the real command on a pty emulator (the vendors' SDKs talk to it), makes one thing go wrong
-(a servo that starts 600 ticks outside its limits, a 150 ms bus stall, 1 % of the replies dropped, the
-emulator process killed, a log that can no longer be written) and judges from the EMULATOR's own record:
+(a servo that starts 600 ticks outside its limits, a 150 ms bus stall, 1 % or 5 % of the replies dropped
+or corrupted, the emulator process killed, a log that can no longer be written) and judges from the EMULATOR's own record:
 every goal inside the figure's limits (a servo that started outside: only ever moving back in), every
 per-servo goal step within its max speed x the time since the previous goal to it (+ one control tick
 and one encoder tick), torque off at the end where the figure says so, an honest summary, and the exit
@@ -90,9 +90,15 @@ def started(log: Path) -> None:
     wait_for(lambda: event_time(read_records(log), "run") is not None, 60, "the show to start")
 
 
+def performing(log: Path, proc: subprocess.Popen, setpoints: int = 100) -> None:
+    """Until `setpoints` ticks of the run phase are logged (or the show ended: its checks then tell why)."""
+    wait_for(lambda: proc.poll() is not None or sum(r["type"] == "setpoint" and r["phase"] == "run"
+                                                    for r in read_records(log)) > setpoints, 30, "a second of performance")
+
+
 def run_case(stage: Stage, tmp: Path, *, duration: float = 6.0, start: np.ndarray | None = None,
              during=None) -> dict:
-    """Perform `stage`'s show on its emulator; `during(emulator, log)` runs once the show is running."""
+    """Perform `stage`'s show on its emulator; `during(emulator, log, proc)` runs once the show is running."""
     figure = load_figure(stage.figure)
     record, log = tmp / "emulator.jsonl", tmp / "show.jsonl"
     emulator = stage.emulator(record)
@@ -102,7 +108,7 @@ def run_case(stage: Stage, tmp: Path, *, duration: float = 6.0, start: np.ndarra
         try:
             started(log)
             if during is not None:
-                during(emulator, log)
+                during(emulator, log, proc)
         finally:
             out, err = finish(proc)
         torque = {sid: servo.get(servo.ROLES["torque"]) for sid, servo in emulator.servos.items()}
@@ -132,13 +138,14 @@ def speeds(figure) -> dict[int, float]:
     return {int(s.id): s.max_speed * s.ticks_per_rev / (2 * math.pi) for s in figure.servos}
 
 
-def assert_safe_motion(run: dict, outside: int | None = None) -> int:
+def assert_safe_motion(run: dict, outside: int | None = None) -> dict[str, float]:
     """Every goal inside the limits (`outside`: that servo only moves back in), every step within max
-    speed x elapsed (+ one control tick, + one encoder tick). Returns the number of goals judged."""
+    speed x elapsed (+ one control tick, + one encoder tick). Returns what was measured: goals judged, the
+    worst step as a fraction of its allowance, and (`outside`) the seconds until that servo was inside."""
     figure = run["figure"]
     writes, limits, speed = goal_writes(run["record"]), tick_limits(figure), speeds(figure)
     assert set(writes) == {int(i) for i in figure.ids}, "some servo never got a goal"
-    judged = 0
+    judged, worst_ratio, came_in = 0, 0.0, float("nan")
     for sid, series in writes.items():
         t = np.array([w[0] for w in series])
         g = np.array([w[1] for w in series], dtype=float)
@@ -150,6 +157,7 @@ def assert_safe_motion(run: dict, outside: int | None = None) -> int:
             distance = np.maximum(lo - before, before - hi)
             assert np.all(np.diff(distance) <= 1), f"servo {sid} moved away from its limits"
             g_in = g[inside[0]:]
+            came_in = float(t[inside[0]] - t[0])
         else:
             g_in = g
         assert np.all(g_in >= lo - 1) and np.all(g_in <= hi + 1), \
@@ -160,7 +168,13 @@ def assert_safe_motion(run: dict, outside: int | None = None) -> int:
         assert np.all(steps <= allowed), (f"servo {sid}: a {steps[worst]:.0f}-tick goal step {np.diff(t)[worst] * 1e3:.1f} ms "
                                           f"after the previous one (allowed {allowed[worst]:.0f})")
         judged += len(g)
-    return judged
+        worst_ratio = max(worst_ratio, float((steps / allowed).max(initial=0.0)))
+    return {"goals": judged, "worst_step_of_allowed": round(worst_ratio, 3), "outside_servo_in_s": round(came_in, 3)}
+
+
+def report(case: str, **numbers) -> None:
+    """One line of measured numbers (shown by `pytest -rP`), for docs/safety.md."""
+    print(f"measured {case}: " + ", ".join(f"{k}={v}" for k, v in numbers.items()))
 
 
 def assert_released(run: dict) -> None:
@@ -196,35 +210,44 @@ def test_servo_600_ticks_outside_its_limits_is_brought_back_in(kind, tmp_path):
     sid = int(figure.servos[i].id)
     first = goal_writes(run["record"])[sid][0][1]
     assert abs(first - start[i]) <= 1, f"the first goal {first} is not where the servo was ({start[i]})"
-    assert_safe_motion(run, outside=sid)
+    measured = assert_safe_motion(run, outside=sid)
     assert_released(run)
+    report(f"{kind} outside", rc=run["rc"], first_goal=first, start=int(start[i]), **measured)
 
 
 @pytest.mark.parametrize("kind", sorted(STAGES))
 def test_a_150_ms_bus_stall(kind, tmp_path):
-    def stall(emulator, log):
-        wait_for(lambda: len([r for r in read_records(log) if r["type"] == "setpoint" and r["phase"] == "run"]) > 100,
-                 30, "a second of performance")
+    def stall(emulator, log, proc):
+        performing(log, proc)
         emulator.inject(Fault("stall", None, 150.0))
 
     run = run_case(STAGES[kind], tmp_path, during=stall)
     assert_ran_to_its_duration(run)
     assert any(e.get("event") == "fault" and e.get("kind") == "stall" for e in run["record"])
-    assert_safe_motion(run)
+    measured = assert_safe_motion(run)
     assert_released(run)
+    summary = next(r for r in run["log"] if r["type"] == "summary")
+    report(f"{kind} stall", rc=run["rc"], bus_errors=summary["bus_errors"], superseded=summary["superseded"],
+           **measured)
 
 
+@pytest.mark.parametrize("fault", ["drop", "corrupt"])
+@pytest.mark.parametrize("chance", [0.01, 0.05])
 @pytest.mark.parametrize("kind", sorted(STAGES))
-def test_one_percent_of_the_replies_dropped(kind, tmp_path):
-    def drop(emulator, log):
-        emulator.inject(Fault("drop", None, 0.01))
+def test_lost_and_corrupt_replies(kind, chance, fault, tmp_path):
+    def inject(emulator, log, proc):
+        emulator.inject(Fault(fault, None, chance))
 
-    run = run_case(STAGES[kind], tmp_path, duration=8.0, during=drop)
+    run = run_case(STAGES[kind], tmp_path, duration=8.0, during=inject)
+    replies = sum(e.get("event") == "instruction" for e in run["record"])
     dropped = sum(e.get("event") == "dropped" for e in run["record"])
-    assert dropped > 0, "no reply was dropped"
+    assert fault != "drop" or dropped > 0, "no reply was dropped"
     assert_ran_to_its_duration(run)
-    assert_safe_motion(run)
+    measured = assert_safe_motion(run)
     assert_released(run)
+    summary = next(r for r in run["log"] if r["type"] == "summary")
+    report(f"{kind} {fault} {chance:.0%}", rc=run["rc"], instructions=replies, dropped=dropped,
+           bus_errors=summary["bus_errors"], **measured)
 
 
 @pytest.mark.parametrize("kind", sorted(STAGES))
@@ -241,8 +264,7 @@ def test_emulator_killed_mid_show(kind, tmp_path):
         proc = perform(stage, port, log, 60.0)
         try:
             started(log)
-            wait_for(lambda: len([r for r in read_records(log) if r["type"] == "setpoint"]) > 100, 30,
-                     "a second of performance")
+            performing(log, proc)
             emulator.send_signal(signal.SIGKILL)
             emulator.wait(timeout=10 * patience())
         finally:
@@ -262,7 +284,8 @@ def test_emulator_killed_mid_show(kind, tmp_path):
     assert set(summary["final_state"].values()) == {"not confirmed"}, summary["final_state"]
     assert "may still hold torque" in out and "torque off: ids" not in out
     run = {"figure": load_figure(stage.figure), "record": [json.loads(line) for line in record.read_text().splitlines()]}
-    assert_safe_motion(run)
+    measured = assert_safe_motion(run)
+    report(f"{kind} killed", rc=proc.returncode, stop=stop["reason"][:40], note=safe["note"], **measured)
 
 
 def _file_size_limit(limit: int):
@@ -292,6 +315,8 @@ def test_log_that_fills_up_is_reported_and_the_show_goes_on(tmp_path):
     with emulator.lock:
         torque = {sid: s.get(s.ROLES["torque"]) for sid, s in emulator.servos.items()}
     assert all(torque[int(s.id)] == (0 if s.on_stop == "torque_off" else 1) for s in figure.servos)
+    report("log fills (continue)", rc=proc.returncode, log_bytes=log.stat().st_size, logged_setpoints=len(logged),
+           goal_writes=len(goals))
 
 
 def test_log_that_fills_up_stops_the_show_when_the_show_says_so(tmp_path):
@@ -314,7 +339,8 @@ def test_log_that_fills_up_stops_the_show_when_the_show_says_so(tmp_path):
     assert "Traceback" not in err and "stopping the show" in err
     assert "log: cannot write" in out
     run = {"figure": figure, "record": [json.loads(line) for line in record.read_text().splitlines()]}
-    assert_safe_motion(run)
+    measured = assert_safe_motion(run)
+    report("log fills (stop)", rc=proc.returncode, log_bytes=log.stat().st_size, **measured)
 
 
 def test_an_unwritable_log_at_start_is_one_line_and_exit_2(tmp_path):
