@@ -166,3 +166,30 @@ def test_with_authentication_an_unknown_peer_cannot_cue(tmp_path):
                     assert wait_until(lambda: b"node1" in received)
         sub.undeclare()
     assert received == [b"node1"]
+
+
+def test_an_osc_cue_can_address_one_figure_or_all():
+    from pythonosc.osc_message_builder import OscMessageBuilder
+
+    from chaoperform.ensemble.conductor import FigureDispatcher, target_of
+    from chaoperform.live.cues.base import CueBoard
+    from chaoperform.live.cues.rules import rules_for
+
+    ensemble = load_ensemble(TRIO)
+    board = CueBoard()
+    dispatcher = FigureDispatcher(board, rules_for(ensemble.show), None, tuple(ensemble.parts))
+
+    def send(address: str, *args) -> None:
+        builder = OscMessageBuilder(address)
+        for arg in args:
+            builder.add_arg(arg)
+        dispatcher.call_handlers_for_packet(builder.build().dgram, ("127.0.0.1", 9))
+
+    send("/chaoperform/figure/canon/tempo", 90.0)
+    send("/chaoperform/tempo", 100.0)
+    send("/chaoperform/figure/nobody/tempo", 90.0)
+    send("/chaoperform/figure/lead/stop")
+    cues = board.drain()
+    assert [(c.name, c.value, target_of(c)) for c in cues] == [("tempo", 90.0, "canon"), ("tempo", 100.0, "*"),
+                                                                ("stop", None, "lead")]
+    assert [r.reason for r in board.drain_refusals()] == ["unknown OSC address"]

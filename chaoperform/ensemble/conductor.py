@@ -23,6 +23,7 @@ from chaoperform.ensemble.clock import serve_clock
 from chaoperform.ensemble.spec import Ensemble
 from chaoperform.ensemble.transport import config, decode, encode, keys
 from chaoperform.live.cues.base import Cue, CueBoard
+from chaoperform.live.cues.osc import PREFIX, CueDispatcher
 from chaoperform.live.outcome import ExitCode
 
 HEARTBEAT_S = 0.1
@@ -30,6 +31,34 @@ LOOP_S = 0.005
 OFFER_TIMEOUT_S = 60.0     # a node loads its pieces (and corpus) before it answers an offer
 END_TIMEOUT_S = 40.0       # after a stop, nodes get this long to report their end
 GONE_GRACE_S = 0.5         # a node's token gone without its final status for this long: the node died
+
+
+TO_FIGURE = " -> figure "     # marks, in a cue's source, the one figure an OSC cue addresses
+
+
+class FigureDispatcher(CueDispatcher):
+    """The OSC address map plus /chaoperform/figure/NAME/CUE for each figure: a cue for one figure only."""
+
+    def __init__(self, board: CueBoard, rules, status, figures: tuple[str, ...]) -> None:
+        super().__init__(board, rules, status)
+        self.targets: dict[str, str] = {}
+        for address, name in list(self.addresses.items()):
+            if name == "status":
+                continue
+            for figure in figures:
+                routed = address.replace(PREFIX, f"{PREFIX}/figure/{figure}", 1)
+                self.addresses[routed] = name
+                self.targets[routed] = figure
+
+    def handle(self, message, source: str):
+        figure = self.targets.get(message.address)
+        return super().handle(message, f"{source}{TO_FIGURE}{figure}" if figure else source)
+
+
+def target_of(cue: Cue) -> str:
+    """The figure a cue addresses ("*": all)."""
+    _, marked, figure = cue.source.partition(TO_FIGURE)
+    return figure if marked else "*"
 
 
 @dataclass
@@ -102,8 +131,10 @@ class Conductor:
                                            "figures": {n: p.to_json() for n, p in self.ensemble.parts.items()}})
         osc = None
         if self.osc and show.osc.enabled:
+            figures = tuple(self.nodes)
             osc = OscInput(self.board, self.rules, show.osc.host, show.osc.port if self.osc_port is None
-                           else self.osc_port)
+                           else self.osc_port,
+                           dispatcher=lambda board, rules, status: FigureDispatcher(board, rules, status, figures))
             osc.status = self.status_message
         session = zenoh.open(config(listen=self.listen, connect=self.connect, multicast=self.spec.multicast,
                                     lease_ms=self.spec.lease_ms, extra=self._security()))
@@ -235,12 +266,12 @@ class Conductor:
 
     def _forward(self, cue: Cue) -> None:
         now = time.perf_counter_ns()
-        if cue.name == "stop":
+        if cue.name == "stop" and target_of(cue) == "*":
             self._send_stop(cue.source or "stop")
             return
-        at = now + int(self.spec.cue_lead * 1e9)
-        self._publish({"target": "*", "name": cue.name, "value": cue.value, "at": at})
-        self._record("cue", cue=cue.name, value=cue.value, source=cue.source, accepted=True, at_ns=at)
+        at, target = now + int(self.spec.cue_lead * 1e9), target_of(cue)
+        self._publish({"target": target, "name": cue.name, "value": cue.value, "at": at})
+        self._record("cue", cue=cue.name, value=cue.value, source=cue.source, target=target, accepted=True, at_ns=at)
 
     def _send_stop(self, reason: str) -> None:
         if self.stop_sent_ns is not None:

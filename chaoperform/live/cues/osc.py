@@ -160,9 +160,10 @@ class _Server(BlockingOSCUDPServer):
 class OscInput:
     """A UDP OSC server on (host, port) in its own thread; port 0 picks a free one (see `.port`)."""
 
-    def __init__(self, board: CueBoard, rules: CueRules, host: str = "127.0.0.1", port: int = 9000) -> None:
+    def __init__(self, board: CueBoard, rules: CueRules, host: str = "127.0.0.1", port: int = 9000,
+                 dispatcher: Callable[..., CueDispatcher] | None = None) -> None:
         self.status: Status | None = None      # set once the runtime exists
-        self.dispatcher = CueDispatcher(board, rules, self._status)
+        self.dispatcher = (dispatcher or CueDispatcher)(board, rules, self._status)
         try:
             self.server = _Server((host, port), self.dispatcher)
         except (OSError, OverflowError) as err:
