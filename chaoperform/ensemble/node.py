@@ -22,14 +22,20 @@ from chaoperform.ensemble.spec import Ensemble, Part, load_ensemble
 from chaoperform.chaos.stream import VariationStream
 from chaoperform.ensemble.timing import DivergingStream, ShowClockDriver, ShowStart, divergent_kick
 from chaoperform.ensemble.transport import ShowKeys, config, decode, encode, keys
+from chaoperform.console.servos import number, servo_rows
 from chaoperform.errors import InputError
 from chaoperform.live.cues.base import Cue, CueBoard
 from chaoperform.live.cues.rules import CueRules, Refused, attractor_extent, rules_for
 
 LOST_AFTER_S = 1.0        # no heartbeat for this long: the conductor is lost, hold
-STATUS_EVERY_S = 0.2      # status is published this often, and at once on a change of phase
+STATUS_EVERY_S = 0.1      # status is published this often (10 Hz: the console's figure view), and on a change of phase
 WATCH_EVERY_S = 0.05
+CLOCK_TIMEOUT_S = 30.0    # the conductor's clock must answer within this after the part was accepted
 CANON_FRACTION = 0.05     # a canon's re-seed: this fraction of the attractor's first-coordinate extent (x 1, 2, 4 ...)
+
+
+class ConductorGone(Exception):
+    """The conductor went away before the show started (nothing moved)."""
 
 
 @dataclass(frozen=True)
@@ -117,15 +123,15 @@ class ConductorLink:
 
     description = "conductor (Zenoh)"
 
-    def __init__(self, session, offer: Offer, board: CueBoard, rules: CueRules, driver: ShowClockDriver,
-                 clock: ClockEstimate, start: ShowStart) -> None:
+    def __init__(self, session, offer: Offer, board: CueBoard, rules: CueRules, clock: ClockEstimate,
+                 start: ShowStart) -> None:
         self.session = session
         self.offer = offer
         self.keys = offer.keys
         self.name = offer.part.node
         self.board = board
         self.rules = rules
-        self.driver = driver
+        self.driver: ShowClockDriver | None = None      # set when the session makes the driver
         self.clock = clock
         self.start_time = start
         self.timeout = offer.ensemble.spec.conductor_timeout
@@ -277,7 +283,19 @@ class ConductorLink:
             "load_max": max((abs(s.load) for s in states), default=None),
             "fault": r.fault, "stop_reason": r.stop_reason,
             "stop_kind": r.stop_kind.value if getattr(r, "stop_kind", None) is not None else None,
+            **self._console_fields(r, d),
         }
+
+    @staticmethod
+    def _console_fields(r, d: dict[str, Any]) -> dict[str, Any]:
+        """What a conductor's console panel draws: the last gated setpoint (rad), servo rows, monitor, gate."""
+        kept = r.keep[-1] if r.keep else None
+        angles = kept[1] if kept is not None else r.gate.last.angles
+        return {"system": d.get("system"), "derate": number(d.get("derate")),
+                "inserted": bool(kept[2]) if kept is not None else False,
+                "angles": [number(a, 4) for a in angles], "servos": servo_rows(r, [int(i) for i in r.figure.ids]),
+                "monitor": {"level": r.monitor.level, "reasons": list(r.monitor.reasons[:4])},
+                "interventions": dict(r.gate.counts)}
 
 
 def node_show(ensemble: Ensemble, part: Part):
@@ -319,6 +337,9 @@ def run_node(name: str, *, listen: tuple[str, ...] = (), connect: tuple[str, ...
                  f"for conductor {offer.conductor}", flush=True)
         try:
             return _perform(session, offer, hardware, log)
+        except ConductorGone as err:
+            announce(f"chaoperform: node {name!r}: {err}")
+            return ExitCode.PROTECTIVE
         except InputError as err:        # the part cannot be performed here: tell the conductor, then exit 2
             session.put(offer.keys.status(name), encode({"node": name, "figure": offer.part.name, "final": True,
                                                          "phase": "failed", "error": str(err),
@@ -345,34 +366,28 @@ def _perform(session, offer: Offer, hardware: Hardware, log: Path | None) -> int
     show = node_show(offer.ensemble, part)
     figure = load_figure(part.figure)
     clock = ClockEstimate(session, offer.keys.clock)
+    deadline = time.monotonic() + CLOCK_TIMEOUT_S
     while not clock.ready:
-        clock.round()
+        if clock.round() is None and time.monotonic() > deadline:
+            clock.close()
+            raise ConductorGone(f"the conductor's clock did not answer for {CLOCK_TIMEOUT_S:g} s")
     clock.start()
     pieces = load_pieces(show, figure)
     if part.diverge_at is not None:
-        source = pieces[part.piece]
-        v = show.variation
-        by = part.diverge_by
-        if by is None:
-            by = CANON_FRACTION * attractor_extent(v.systems[part.system], v.params, v.step, v.transient, v.skip)
-        kick = divergent_kick(lambda: VariationStream(source.partition, source.perturbation), part.diverge_at, by,
-                              v.systems[part.system].dimension)
-        source.stream = DivergingStream(source.stream, part.diverge_at, kick)
+        _make_canon(pieces[part.piece], part, show)
     rules = rules_for(show)
     board = CueBoard()
     start = ShowStart()
     lookahead = Lookahead(pieces, show.opening, show.control.lookahead)
     lookahead.start()
-    drivers: list[ShowClockDriver] = []
+    link = ConductorLink(session, offer, board, rules, clock, start)
 
     def make_driver(log_, gate) -> ShowClockDriver:
         inner = PieceDriver(figure, lookahead, show.tempo, show.control.rate_hz, log_, part.system,
                             limits=(gate.lower, gate.upper))
-        drivers.append(ShowClockDriver(inner, start, offer.ensemble.show.duration, clock.to_local))
-        link.driver = drivers[-1]
-        return drivers[-1]
+        link.driver = ShowClockDriver(inner, start, offer.ensemble.show.duration, clock.to_local)
+        return link.driver
 
-    link = ConductorLink(session, offer, board, rules, None, clock, start)   # type: ignore[arg-type]
     backend = hardware.backend or part.backend
     settings = settings_for(show, figure)
     session_spec = Session(f"{show.title} / {part.name}", figure, backend, hardware.port or part.port,
@@ -390,3 +405,15 @@ def _perform(session, offer: Offer, hardware: Hardware, log: Path | None) -> int
     finally:
         link.leave(code)
     return code
+
+
+def _make_canon(source, part: Part, show) -> None:
+    """Re-seed the piece's stream after `diverge_at` keyframes with the smallest kick that changes that keyframe."""
+    v = show.variation
+    system = v.systems[part.system]
+    size = part.diverge_by
+    if size is None:
+        size = CANON_FRACTION * attractor_extent(system, v.params, v.step, v.transient, v.skip)
+    kick = divergent_kick(lambda: VariationStream(source.partition, source.perturbation), part.diverge_at, size,
+                          system.dimension)
+    source.stream = DivergingStream(source.stream, part.diverge_at, kick)
