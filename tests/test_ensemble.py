@@ -193,3 +193,53 @@ def test_an_osc_cue_can_address_one_figure_or_all():
     assert [(c.name, c.value, target_of(c)) for c in cues] == [("tempo", 90.0, "canon"), ("tempo", 100.0, "*"),
                                                                 ("stop", None, "lead")]
     assert [r.reason for r in board.drain_refusals()] == ["unknown OSC address"]
+
+
+def test_a_node_that_loses_its_conductor_holds_then_stops_safely(tmp_path):
+    from chaoperform.live.log import read_records
+
+    piece = (REPO / "shows" / "pieces" / "port_de_bras.poses.json").as_posix()
+    show = tmp_path / "solo.toml"
+    show.write_text(f"""[show]
+duration = 120.0
+preview = false
+[pieces.p]
+source = "{piece}"
+keyframes = "all"
+smoothing = "none"
+[control]
+realtime = false
+[osc]
+enabled = false
+[ensemble]
+key = "solo"
+conductor_timeout = 2.0
+[[figure]]
+name = "solo"
+backend = "sim"
+""")
+    endpoint = f"tcp/127.0.0.1:{free_tcp_port()}"
+    log, conductor_log = tmp_path / "solo.log.jsonl", tmp_path / "conductor.log.jsonl"
+    node = subprocess.Popen([sys.executable, "-m", "chaoperform", "node", "--name", "solo", "--connect", endpoint,
+                             "--log", str(log)], cwd=tmp_path, stdout=subprocess.PIPE, stderr=subprocess.STDOUT,
+                            text=True)
+    conductor = subprocess.Popen([sys.executable, "-m", "chaoperform", "conduct", str(show), "--listen", endpoint,
+                                  "--log", str(conductor_log)], cwd=tmp_path, stdout=subprocess.DEVNULL)
+    try:
+        assert wait_until(lambda: log.exists() and any(r.get("type") == "keyframe" and r.get("index") == 2
+                                                       for r in read_records(log)), 120)
+        conductor.kill()
+        out, _ = node.communicate(timeout=60)
+    finally:
+        for process in (node, conductor):
+            if process.poll() is None:
+                process.kill()
+                process.communicate()
+    records = read_records(log)
+    cues = [r for r in records if r.get("type") == "cue"]
+    hold = next(r for r in cues if r["cue"] == "hold")
+    stop = next(r for r in cues if r["cue"] == "stop")
+    assert hold["source"].startswith("conductor lost") and hold["accepted"]
+    assert stop["source"].startswith("conductor lost") and stop["t"] > hold["t"]
+    assert any(r.get("event") == "safe_state" for r in records), out
+    assert node.returncode in (3, 4), out
