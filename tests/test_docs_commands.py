@@ -1,10 +1,11 @@
 """Every ```bash block of README.md and docs/*.md runs as written, in order, in a fresh copy of the repository.
 
 Convention (docs/index.md, "Running the examples"): a command line ending in `# doc-test: skip (why)` needs
-hardware or a display and is left out, continuation lines included; the quick start's installation and
-test-suite commands (SETUP below) are left out because this test runs against the installed package. Each
-page runs as one bash script (`set -e`), in its own copy, so a page's blocks may build on each other; the
-script's process group is killed afterwards, so a background emulator cannot outlive it.
+hardware or a display and is left out, continuation lines included; installation and test-suite commands
+(SETUP below, after any `VAR=value` words) are left out because this test runs against the installed package.
+Each page runs as one bash script (`set -e`), in its own copy of what a fresh clone holds (the files git tracks
+or would add), so a page's blocks may build on each other; the script's process group is killed afterwards, so
+a background emulator cannot outlive it. A page added to docs/ is picked up when the tests are collected.
 """
 
 from __future__ import annotations
@@ -24,7 +25,8 @@ PAGES = [REPO / "README.md", *sorted((REPO / "docs").glob("*.md"))]
 SKIP = "# doc-test: skip"
 SETUP = ("python -m pip install", "python -m pytest")
 FENCE = re.compile(r"^```bash\n(.*?)^```$", re.S | re.M)
-COPIED = ("chaoperform", "robots", "mjcf", "shows", "data", "docs", "README.md", "pyproject.toml")
+ASSIGNMENT = re.compile(r"^(\s*[A-Za-z_][A-Za-z0-9_]*=\S*\s+)+")
+LEFT_BEHIND = ("__pycache__", ".git", "out", "*.calibration.toml", "*.egg-info", ".venv", "build", "dist")
 
 pytestmark = pytest.mark.skipif(sys.platform == "win32", reason="the examples are bash")
 
@@ -45,7 +47,8 @@ def runnable(line: str) -> str:
     kept (a heredoc may hold Python)."""
     if SKIP in line:
         return ""
-    parts = [part for part in line.rstrip("\n").split(" && ") if not part.lstrip().startswith(SETUP)]
+    parts = [part for part in line.rstrip("\n").split(" && ")
+             if not ASSIGNMENT.sub("", part.lstrip()).startswith(SETUP)]
     return " && ".join(parts) + "\n" if parts else ""
 
 
@@ -55,12 +58,28 @@ def script(page: Path) -> str:
                    for line in logical_lines(block))
 
 
+def fresh_clone(into: Path) -> None:
+    """Copy what a fresh clone of the working tree would hold (tracked files and new ones git does not ignore;
+    no calibrations) into `into`; outside a git checkout, the tree less LEFT_BEHIND."""
+    try:
+        listed = subprocess.run(["git", "ls-files", "-z", "--cached", "--others", "--exclude-standard"], cwd=REPO,
+                                capture_output=True, check=True).stdout.decode()
+    except (OSError, subprocess.CalledProcessError):
+        shutil.copytree(REPO, into, symlinks=True, ignore=shutil.ignore_patterns(*LEFT_BEHIND))
+        return
+    for name in filter(None, listed.split("\0")):
+        source = REPO / name
+        if source.is_file() and not name.endswith(".calibration.toml"):
+            (into / name).parent.mkdir(parents=True, exist_ok=True)
+            shutil.copy2(source, into / name, follow_symlinks=False)
+
+
 def test_conventions_are_applied_as_documented():
     block = 'chaoperform a && python -m pytest\ncat > f <<EOF\nx \\\ny\n    z\nEOF\n'
-    block += 'python -m pip install -e . && b  # c\n'
+    block += 'python -m pip install -e . && b  # c\nMUJOCO_GL=egl A=1 python -m pytest tests/x.py -q\n'
     block += "chaoperform viewer  # doc-test: skip (needs a display)\n"
     assert [runnable(line) for line in logical_lines(block)] == [
-        "chaoperform a\n", "cat > f <<EOF\n", "x \\\ny\n", "    z\n", "EOF\n", "b  # c\n", ""]
+        "chaoperform a\n", "cat > f <<EOF\n", "x \\\ny\n", "    z\n", "EOF\n", "b  # c\n", "", ""]
 
 
 @pytest.mark.parametrize("page", PAGES, ids=lambda p: p.relative_to(REPO).as_posix())
@@ -69,14 +88,7 @@ def test_examples_run(page: Path, tmp_path: Path):
     if not commands.strip():
         pytest.skip("no bash examples to run")
     checkout = tmp_path / "checkout"
-    checkout.mkdir()
-    for name in COPIED:
-        source = REPO / name
-        if source.is_dir():
-            shutil.copytree(source, checkout / name, symlinks=True,
-                            ignore=shutil.ignore_patterns("__pycache__", "out", "*.calibration.toml"))
-        else:
-            shutil.copy(source, checkout / name)
+    fresh_clone(checkout)
     env = {**os.environ, "CHAOPERFORM_HOME": str(tmp_path / "home"), "MUJOCO_GL": os.environ.get("MUJOCO_GL", "egl")}
     proc = subprocess.Popen(["bash", "-e", "-o", "pipefail", "-c", commands], cwd=checkout, env=env,
                             stdout=subprocess.PIPE, stderr=subprocess.STDOUT, text=True, start_new_session=True)
