@@ -12,21 +12,19 @@ import math
 import tomllib
 from collections.abc import Callable, Iterator, Mapping
 from contextlib import contextmanager
-from dataclasses import dataclass, field
+from dataclasses import MISSING, dataclass, field, fields
 from pathlib import Path
 from typing import Any
 
 from chaoperform import bounds
 from chaoperform.bounds import Bound, finite_number
+from chaoperform.buses import BACKENDS
 from chaoperform.errors import InputError
+from chaoperform.live.cues.base import CUE_VALUES, NUMBER_CUES
 from chaoperform.resources import Kind, available, resolve
 
-BACKENDS = ("sim", "dynamixel", "feetech", "record")
 SMOOTHING = ("path", "jointwise", "none")
-# Cue names a MIDI note, a key or an OSC address can trigger; "piece NAME" and "system NAME" take a word.
-CUES = ("tempo", "hold", "freeze", "resume", "perturb", "system", "original", "piece", "stop", "rearm")
-# CC-driven cues take the controller value 0..127 mapped onto a range.
-CC_CUES = ("tempo", "perturb")
+DEFAULT_KPM = 40.0      # the tempo of a show that gives none, keyframes per minute
 
 
 @dataclass(frozen=True)
@@ -135,6 +133,14 @@ class Show:
 
 # --- validators: each takes (value, where) and returns the converted value or raises -------------------
 Validator = Callable[[Any, str], Any]
+
+
+def spec_fields(spec: type, validators: Mapping[str, Validator], **defaults: Any) -> dict[str, tuple[Validator, Any]]:
+    """Each key's validator and the default for an absent key: `defaults[key]`, else the dataclass field's
+    own default, else None (the key is not a field, or the field has no default)."""
+    own = {f.name: f.default if f.default is not MISSING else
+           f.default_factory() if f.default_factory is not MISSING else None for f in fields(spec)}
+    return {key: (check, defaults[key] if key in defaults else own.get(key)) for key, check in validators.items()}
 
 
 class _Checker:
@@ -253,12 +259,11 @@ def show_from_data(data: dict[str, Any], path: Path) -> Show:
     c = _Checker(path)
     sections = ("show", "pieces", "variation", "tempo", "bus", "control", "safety", "osc", "midi")
     top = c.table(data, "", {name: (lambda v, w: v, None if name == "pieces" else {}) for name in sections})
-    show = c.table(top["show"], "show", {
-        "title": (c.string(), path.stem), "figure": (c.string(allow_empty=False), "marionette"),
-        "duration": (_duration(c), 15.0), "log": (c.output, None), "preview": (_preview(c), ""),
-        "opening": (c.string(allow_empty=False), None), "keys": (c.boolean, True),
-        "log_on_error": (c.string(("continue", "stop")), "continue"),
-    })
+    show = c.table(top["show"], "show", spec_fields(Show, {
+        "title": c.string(), "figure": c.string(allow_empty=False), "duration": _duration(c), "log": c.output,
+        "preview": _preview(c), "opening": c.string(allow_empty=False), "keys": c.boolean,
+        "log_on_error": c.string(("continue", "stop")),
+    }, title=path.stem, figure="marionette", duration=15.0, preview=""))
     pieces = _pieces(c, top["pieces"])
     opening = show["opening"] or next(iter(pieces))
     if opening not in pieces:
@@ -305,11 +310,10 @@ def _pieces(c: _Checker, data: Any) -> dict[str, PieceSpec]:
     out = {}
     for name, table in data.items():
         where = f"pieces.{name}"
-        t = c.table(table, where, {
-            "source": (c.source_file, None), "keyframes": (_keyframes(c), "auto"),
-            "corpus": (_corpus(c), None), "smoothing": (c.string(SMOOTHING), "path"),
-            "attribution": (c.string(), ""),
-        })
+        t = c.table(table, where, spec_fields(PieceSpec, {
+            "source": c.source_file, "keyframes": _keyframes(c), "corpus": _corpus(c),
+            "smoothing": c.string(SMOOTHING), "attribution": c.string(),
+        }))
         if t["source"] is None:
             raise c.fail(f"{where}.source", "missing: the piece's .bvh or .poses.json file")
         out[name] = PieceSpec(name, t["source"], t["keyframes"], t["corpus"] or (t["source"],),
@@ -349,17 +353,16 @@ def _variation(c: _Checker, data: Any) -> VariationSpec:
             raise c.fail(where, "must be a table of numbers, e.g. { sigma = 10.0, rho = 28.0 }")
         return {k: c.number()(v, f"{where}.{k}") for k, v in value.items()}
 
-    t = c.table(data, "variation", {
-        "system": (c.string(allow_empty=False), "lorenz"), "params": (params, {}),
-        "perturbation": (perturbation, None), "faithful_for": (c.bounded(bounds.FAITHFUL_FOR), None),
-        "skip": (c.bounded(bounds.SKIP), 8), "step": (c.bounded(bounds.STEP), 0.01),
-        "transient": (c.bounded(bounds.TRANSIENT), 1000), "seed": (c.bounded(bounds.SEED), 0),
-        "cue_perturbation": (c.number(0.0, open_lo=True), 0.05), "systems": (_system_list(c), None),
-    })
+    t = c.table(data, "variation", spec_fields(VariationSpec, {
+        "system": c.string(allow_empty=False), "params": params, "perturbation": perturbation,
+        "faithful_for": c.bounded(bounds.FAITHFUL_FOR), "skip": c.bounded(bounds.SKIP),
+        "step": c.bounded(bounds.STEP), "transient": c.bounded(bounds.TRANSIENT), "seed": c.bounded(bounds.SEED),
+        "cue_perturbation": c.number(0.0, open_lo=True), "systems": _system_list(c),
+    }, perturbation=None, systems=None))
     if t["perturbation"] is not None and t["faithful_for"] is not None:
         raise c.fail("variation.faithful_for", "give perturbation or faithful_for, not both")
     if t["perturbation"] is None:
-        t["perturbation"] = 1e-3 if t["faithful_for"] is None else 0.0
+        t["perturbation"] = VariationSpec.perturbation if t["faithful_for"] is None else 0.0
     _check_system(c, t["system"], t["params"])
     t["systems"] = _declared_systems(c, t["system"], t["systems"])
     return VariationSpec(**t)
@@ -419,9 +422,9 @@ def _tempo(c: _Checker, data: Any) -> TempoSpec:
     if t["bpm"] is None and t["beats_per_keyframe"] is not None:
         raise c.fail("tempo.beats_per_keyframe", "only meaningful with tempo.bpm")
     if t["bpm"] is not None:
-        spec = TempoSpec(t["bpm"], "bpm", t["beats_per_keyframe"] or 1.0)
+        spec = TempoSpec(t["bpm"], "bpm", t["beats_per_keyframe"] or TempoSpec.beats_per_keyframe)
     else:
-        spec = TempoSpec(t["keyframes_per_minute"] or 40.0, "kpm")
+        spec = TempoSpec(t["keyframes_per_minute"] or DEFAULT_KPM, "kpm")
     if t["range"] is not None:
         if not t["range"][0] <= spec.value <= t["range"][1]:
             raise c.fail("tempo.range", f"{list(t['range'])} must contain the tempo {spec.value}")
@@ -430,19 +433,17 @@ def _tempo(c: _Checker, data: Any) -> TempoSpec:
 
 
 def _bus(c: _Checker, data: Any) -> BusSpec:
-    t = c.table(data, "bus", {
-        "backend": (c.string(BACKENDS), "sim"), "port": (c.string(allow_empty=False), None),
-        "baud": (c.bounded(bounds.BAUD), None),
-    })
+    t = c.table(data, "bus", spec_fields(BusSpec, {
+        "backend": c.string(BACKENDS), "port": c.string(allow_empty=False), "baud": c.bounded(bounds.BAUD),
+    }))
     return BusSpec(**t)
 
 
 def _control(c: _Checker, data: Any) -> ControlSpec:
-    t = c.table(data, "control", {
-        "rate_hz": (c.bounded(bounds.CONTROL_RATE), 100.0), "lookahead": (c.number(2, 256, integer=True), 6),
-        "state_every": (c.number(1, 1000, integer=True), 5), "spin_us": (c.number(0.0, 5000.0), 200.0),
-        "realtime": (c.boolean, True),
-    })
+    t = c.table(data, "control", spec_fields(ControlSpec, {
+        "rate_hz": c.bounded(bounds.CONTROL_RATE), "lookahead": c.number(2, 256, integer=True),
+        "state_every": c.number(1, 1000, integer=True), "spin_us": c.number(0.0, 5000.0), "realtime": c.boolean,
+    }))
     return ControlSpec(**t)
 
 
@@ -451,23 +452,21 @@ THRESHOLDS = ("temperature_warn", "temperature_slow", "temperature_stop", "load_
 
 def _safety(c: _Checker, data: Any) -> SafetySpec:
     fraction = c.number(0.0, 1.0, open_lo=True)
-    fields: dict[str, tuple[Validator, Any]] = {
-        "soft_start_speed": (fraction, 0.25), "safe_pose_speed": (fraction, 0.25),
-        "derate_tempo": (fraction, 0.5), "rearm_window": (c.bounded(bounds.REARM_WINDOW), 0.0),
-        "stale_timeout": (c.bounded(bounds.STALE_TIMEOUT), None),
+    validators: dict[str, Validator] = {
+        "soft_start_speed": fraction, "safe_pose_speed": fraction, "derate_tempo": fraction,
+        "rearm_window": c.bounded(bounds.REARM_WINDOW), "stale_timeout": c.bounded(bounds.STALE_TIMEOUT),
     }
-    fields.update({k: (c.bounded(bounds.TEMPERATURE if k.startswith("temperature") else bounds.LOAD), None)
-                   for k in THRESHOLDS})
-    t = c.table(data, "safety", fields)
+    validators.update({k: c.bounded(bounds.TEMPERATURE if k.startswith("temperature") else bounds.LOAD)
+                       for k in THRESHOLDS})
+    t = c.table(data, "safety", spec_fields(SafetySpec, validators))
     thresholds = {k: t.pop(k) for k in THRESHOLDS}
     return SafetySpec(thresholds={k: v for k, v in thresholds.items() if v is not None}, **t)
 
 
 def _osc(c: _Checker, data: Any) -> OscSpec:
-    t = c.table(data, "osc", {
-        "enabled": (c.boolean, True), "host": (c.string(allow_empty=False), "127.0.0.1"),
-        "port": (c.bounded(bounds.PORT), 9000),
-    })
+    t = c.table(data, "osc", spec_fields(OscSpec, {
+        "enabled": c.boolean, "host": c.string(allow_empty=False), "port": c.bounded(bounds.PORT),
+    }))
     return OscSpec(**t)
 
 
@@ -495,9 +494,8 @@ def _midi(c: _Checker, data: Any, pieces: Mapping[str, PieceSpec]) -> MidiSpec:
             return out
         return check
 
-    t = c.table(data, "midi", {
-        "enabled": (c.boolean, False), "input": (c.string(), ""),
-        "channel": (c.number(1, 16, integer=True), None),
-        "notes": (mapping(CUES), {}), "cc": (mapping(CC_CUES), {}),
-    })
+    t = c.table(data, "midi", spec_fields(MidiSpec, {
+        "enabled": c.boolean, "input": c.string(), "channel": c.number(1, 16, integer=True),
+        "notes": mapping(tuple(CUE_VALUES)), "cc": mapping(NUMBER_CUES),
+    }))
     return MidiSpec(**t)

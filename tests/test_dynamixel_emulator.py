@@ -13,7 +13,7 @@ from hypothesis import strategies as st
 from dynamixel_sdk import COMM_RX_TIMEOUT, COMM_SUCCESS, GroupSyncRead, PacketHandler, PortHandler
 
 from chaoperform.buses.dynamixel import DynamixelBus
-from chaoperform.buses.dynamixel.protocol import crc16, frame1, frame2, stuff, unstuff
+from chaoperform.buses.dynamixel.codec import crc16, frame1, frame2, stuff, unstuff
 from chaoperform.buses.base import CorruptReply
 from chaoperform.buses.emulators.dynamixel import DynamixelCodec, dynamixel_bus
 from chaoperform.buses.emulators.pty import Fault

@@ -7,7 +7,7 @@ from hypothesis import given, settings
 from hypothesis import strategies as st
 
 from chaoperform.buses.feetech import codec
-from chaoperform.buses.feetech.models import lookup, model_name, status_names
+from chaoperform.buses.feetech.models import error_names, lookup, model_name
 
 STS, _ = lookup("STS3215")
 SCS, _ = lookup("SCS0009")
@@ -74,9 +74,9 @@ def test_sign_magnitude_round_trip(table_register, data):
     assert bool(magnitude >> bit & 1) == (value < 0) and magnitude & ((1 << bit) - 1) == abs(value)
 
 
-def test_status_names():
-    assert status_names(STS, 0x24) == ("overheat", "overload")
-    assert status_names(STS, 0x10) == ("bit 4",)
+def test_error_names():
+    assert error_names(STS, 0x24) == ("overheat", "overload")
+    assert error_names(STS, 0x10) == ("bit 4",)
 
 
 @settings(deadline=None, max_examples=300)

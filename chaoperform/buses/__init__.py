@@ -54,14 +54,17 @@ def _record(figure: Any, port: str, baud: int, options: dict[str, Any]) -> Bus:
         initial = {s.id: int(t) for s, t in zip(figure.servos, figure.to_ticks(figure.safe_pose))}
     if inner is None:
         return RecordBus(None, path, initial=initial)
-    if inner not in BUILDERS or inner == "record":
-        raise InputError("bus", "inner", f"cannot record a {inner!r} bus; choose from {', '.join(sorted(BUILDERS))}")
+    if inner not in FIGURE_KINDS:
+        raise InputError("bus", "inner", f"cannot record a {inner!r} bus; choose from {', '.join(FIGURE_KINDS)}")
     return RecordBus(BUILDERS[inner](figure, port, baud, options), path, initial=initial)
 
 
 # kind -> builder(figure, port, baud, options); other back ends register here.
 BUILDERS: dict[str, Callable[[Any, str, int, dict[str, Any]], Bus]] = {
-    "dynamixel": _dynamixel, "feetech": _feetech, "sim": _sim, "record": _record}
+    "sim": _sim, "dynamixel": _dynamixel, "feetech": _feetech, "record": _record}
+BACKENDS = tuple(BUILDERS)                                     # what a show or --backend may name
+FIGURE_KINDS = tuple(k for k in BACKENDS if k != "record")     # a figure's bus.kind (record wraps one of them)
+SERIAL_KINDS = tuple(k for k in FIGURE_KINDS if k != "sim")    # servo families on a serial port
 DEFAULT_BAUD = 1_000_000
 
 
@@ -73,7 +76,7 @@ def open_bus(kind: str | None, figure: Any, port: str | None = None, baud: int |
     (e.g. timeout_ms, retries)."""
     kind = kind or (figure.bus.kind if figure is not None else None)
     if kind not in BUILDERS:
-        raise InputError("bus", "kind", f"unknown bus {kind!r}; choose from {', '.join(sorted(BUILDERS))}")
+        raise InputError("bus", "kind", f"unknown bus {kind!r}; choose from {', '.join(BACKENDS)}")
     port = port or (figure.bus.port if figure is not None else "")
     if not port and kind != "sim" and not (kind == "record" and options.get("inner") in (None, "sim")):
         raise InputError("bus", "port", "no serial port given: pass --port (e.g. /dev/ttyUSB0)")

@@ -1,14 +1,3 @@
-# NOTE for the back-end helpers (Dynamixel helper, 13:45 UTC): added CommandRejected (a servo refused an
-# instruction: access/range/limit error byte). Shared, SDK-agnostic pieces to reuse rather than copy:
-# chaoperform/buses/serial_port.py (CheckedPort mixin for either SDK's PortHandler: exclusive open, select()
-# reads, monotonic timeout, drain, PortLost/PortBusy, FTDI latency timer) and chaoperform/buses/owner.py
-# (OwnerThread: one owner thread per port, call(fn, *args) with a timeout -> BusTimeout).
-# 13:55: chaoperform/buses/sdk_bus.py SdkBus = the machinery DynamixelBus and FeetechBus shared line for line
-# (open/close, _call, _retry, _sdk + _sdk_guard() hook for SCS_END, _check via `sdk` module constants, _encode,
-# scan, set_torque, write_goals, _sync_write, _sync_read collecting replies via _receive/_reply_id/_unpack).
-# DynamixelBus is on it; FeetechBus can subclass it too (same names as in feetech/driver.py).
-# 14:05: Bus.configure(ids, *, limits=None, profile=None) -> list[str] added with a no-op default (sim, record);
-# DynamixelBus and FeetechBus override it with the same signature, so a show can call it on any back end.
 """The bus protocol every back end implements (dynamixel, feetech, sim, record), and its typed errors.
 
 Positions at this layer are raw servo ticks (ints); the figure definition converts angles <-> ticks.

@@ -29,11 +29,13 @@ import threading
 from collections.abc import Callable
 from pathlib import Path
 
+from chaoperform.buses.dynamixel import models as dynamixel_models
 from chaoperform.buses.emulators.pty import FAULT_KINDS, EmulatedBus, Fault
+from chaoperform.buses.feetech import models as feetech_models
 from chaoperform.commands.scan import parse_ids
 from chaoperform.errors import InputError
 
-DEFAULT_MODEL = {"dynamixel": "XM430-W350", "feetech": "STS3215"}
+DEFAULT_MODEL = {"dynamixel": dynamixel_models.DEFAULT_MODEL[2.0], "feetech": feetech_models.DEFAULT_MODEL}
 
 # Events a served emulator keeps in memory (its record file keeps all): a bounded heap, see buses/emulators/pty.py.
 SERVED_HISTORY = 200
@@ -59,8 +61,8 @@ def configure(parser: argparse.ArgumentParser) -> None:
     parser.add_argument("kind", choices=sorted(EMULATORS), help="servo family to emulate")
     parser.add_argument("--figure", help="figure name or path: its servo ids, models and safe pose")
     parser.add_argument("--ids", help="servo ids without a figure, e.g. 1-6")
-    parser.add_argument("--model", help="servo model for --ids (default XM430-W350 / STS3215)")
-    parser.add_argument("--protocol", type=float, choices=(1.0, 2.0),
+    parser.add_argument("--model", help=f"servo model for --ids (default {' / '.join(DEFAULT_MODEL.values())})")
+    parser.add_argument("--protocol", type=float, choices=dynamixel_models.PROTOCOLS,
                         help="Dynamixel protocol (default: the models' own)")
     parser.add_argument("--fault", action="append", default=[], metavar="KIND[:ID[:VALUE]]",
                         help=f"inject a fault (repeatable): {', '.join(FAULT_KINDS)}")

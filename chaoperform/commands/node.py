@@ -17,9 +17,9 @@ from __future__ import annotations
 import argparse
 from pathlib import Path
 
+from chaoperform.buses import BACKENDS
 from chaoperform.errors import InputError
 from chaoperform.live.outcome import EXIT_CODES_HELP
-from chaoperform.show import BACKENDS
 
 ENDPOINT_HELP = "a Zenoh endpoint such as tcp/127.0.0.1:7447 (repeatable)"
 

@@ -29,6 +29,8 @@ from dataclasses import replace
 from pathlib import Path
 
 from chaoperform import bounds
+from chaoperform.console.address import DEFAULT as DEFAULT_CONSOLE
+from chaoperform.buses import BACKENDS
 from chaoperform.errors import InputError
 from chaoperform.live.cues.base import CueBoard, CueInput
 from chaoperform.live.cues.keyboard import KeyboardInput
@@ -41,7 +43,7 @@ from chaoperform.live.outcome import EXIT_CODES_HELP
 from chaoperform.live.runtime import Settings
 from chaoperform.live.session import Session, run_session
 from chaoperform.outputs import check_target
-from chaoperform.show import BACKENDS, Show, load_show, variation_errors
+from chaoperform.show import Show, load_show, variation_errors
 
 
 def configure(parser: argparse.ArgumentParser) -> None:
@@ -53,8 +55,8 @@ def configure(parser: argparse.ArgumentParser) -> None:
     parser.add_argument("--osc-port", type=bounds.PORT.option, metavar="PORT",
                         help="UDP port for OSC cues (0 = any free port)")
     parser.add_argument("--no-osc", action="store_true", help="do not listen for OSC cues")
-    parser.add_argument("--console", nargs="?", const="127.0.0.1:8765", type=_console_address, metavar="HOST:PORT",
-                        help="serve the operator console in the browser (default 127.0.0.1:8765; port 0 = any free)")
+    parser.add_argument("--console", nargs="?", const=DEFAULT_CONSOLE, type=_console_address, metavar="HOST:PORT",
+                        help=f"serve the operator console in the browser (default {DEFAULT_CONSOLE}; port 0 = any free)")
 
 
 def add_overrides(parser: argparse.ArgumentParser) -> None:
@@ -135,7 +137,7 @@ def run(args: argparse.Namespace) -> int:
     if show.midi.enabled:
         inputs.append(MidiInput(board, show.midi, rules))
     if args.console is not None:
-        from chaoperform.console import ConsoleInput
+        from chaoperform.console.server import ConsoleInput
 
         inputs.append(ConsoleInput(board, rules, *args.console, title=show.title))
     lookahead = Lookahead(pieces, show.opening, show.control.lookahead)
@@ -167,4 +169,4 @@ def _ensemble(args: argparse.Namespace) -> int:
     if args.port or args.baud:
         raise InputError("--port", None, "an ensemble names each figure's port in its [[figure]] table")
     return perform_here(load_ensemble(args.show), duration=args.duration, osc_port=args.osc_port,
-                        osc=not args.no_osc, backend=args.backend, log=args.log)
+                        osc=not args.no_osc, console=args.console, backend=args.backend, log=args.log)

@@ -27,11 +27,15 @@ from dataclasses import dataclass
 from rich.console import Console
 from rich.table import Table
 
-from chaoperform.buses import open_bus
+from chaoperform.buses import SERIAL_KINDS, open_bus
 from chaoperform.buses.base import BusError
+from chaoperform.buses.dynamixel import codec as dynamixel_codec
+from chaoperform.buses.dynamixel import models as dynamixel_models
+from chaoperform.buses.feetech import codec as feetech_codec
+from chaoperform.buses.feetech import models as feetech_models
 from chaoperform.errors import InputError
 
-ID_RANGE = {"dynamixel": (0, 252), "feetech": (0, 253)}
+ID_RANGE = {"dynamixel": (0, dynamixel_codec.MAX_ID), "feetech": (0, feetech_codec.MAX_ID)}
 # `--baud all`: factory defaults first (X series ship at 57600, AX at 1 M, STS at 1 M), then the usual others.
 COMMON_BAUDS = {"dynamixel": (57600, 1000000, 115200, 2000000, 3000000, 4000000, 9600),
                 "feetech": (1000000, 500000, 115200, 57600, 250000, 128000, 38400)}
@@ -55,13 +59,14 @@ def parse_ids(text: str, kind: str) -> list[int]:
 def configure(parser: argparse.ArgumentParser) -> None:
     parser.add_argument("figure", nargs="?", metavar="FIGURE",
                         help="figure name or path: bus kind, protocol, port, baud and ids from it")
-    parser.add_argument("--bus", choices=sorted(ID_RANGE), help="servo family (default: the figure's)")
+    parser.add_argument("--bus", choices=SERIAL_KINDS, help="servo family (default: the figure's)")
     parser.add_argument("--port", help="serial port, e.g. /dev/ttyUSB0 or an emulator's pty (default: the figure's)")
     parser.add_argument("--baud", help="baud rate, a comma-separated list, or all (factory defaults first); "
                         "default: the figure's, else 1000000")
-    parser.add_argument("--protocol", type=float, choices=(1.0, 2.0),
+    parser.add_argument("--protocol", type=float, choices=dynamixel_models.PROTOCOLS,
                         help="Dynamixel protocol: 2 (X series) or 1 (AX/MX); default: the figure's, else 2")
-    parser.add_argument("--model", help="Feetech series model used for decoding (default: the figure's, else STS3215)")
+    parser.add_argument("--model", help="Feetech series model used for decoding "
+                        f"(default: the figure's, else {feetech_models.DEFAULT_MODEL})")
     parser.add_argument("--ids", help="ids to ping, e.g. 1-20 (default: the figure's, else all)")
     parser.add_argument("--timeout", type=float, default=10.0, metavar="MS",
                         help="wait this long for each id's reply (default 10 ms; more for slow adapters)")
@@ -88,7 +93,7 @@ def target(args: argparse.Namespace) -> Target:
         from chaoperform.figure.definition import load_figure
 
         figure = load_figure(args.figure)
-        if figure.bus.kind not in ID_RANGE:
+        if figure.bus.kind not in SERIAL_KINDS:
             raise InputError(figure.path, "bus.kind", f"{figure.bus.kind!r} has no serial bus to scan")
         expected = {s.id: s.name for s in figure.servos}
         kind = kind or figure.bus.kind

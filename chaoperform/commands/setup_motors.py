@@ -21,7 +21,7 @@ from contextlib import contextmanager
 from dataclasses import dataclass
 from typing import Any, TextIO
 
-from chaoperform.buses import open_bus
+from chaoperform.buses import SERIAL_KINDS, open_bus
 from chaoperform.buses.base import Bus, BusError, BusTimeout, ServoInfo
 from chaoperform.commands.scan import COMMON_BAUDS, ID_RANGE
 from chaoperform.errors import InputError
@@ -58,7 +58,7 @@ class Setup:
         self.figure = figure
         self.port = port
         self.kind = figure.bus.kind
-        if self.kind not in ID_RANGE:
+        if self.kind not in SERIAL_KINDS:
             raise InputError(figure.path, "bus.kind", f"{self.kind!r} servos have no ids to set")
         if self.kind == "feetech" and figure.bus.baud not in FEETECH_BAUD_CODES:
             raise InputError(figure.path, "bus.baud", f"choose one of {sorted(FEETECH_BAUD_CODES)}")

@@ -20,9 +20,10 @@ from dataclasses import asdict, dataclass, replace
 from pathlib import Path
 from typing import Any
 
+from chaoperform.buses import BACKENDS
 from chaoperform.errors import InputError
 from chaoperform.resources import Kind, resolve
-from chaoperform.show import BACKENDS, Show, _Checker, read_toml, show_from_data
+from chaoperform.show import Show, _Checker, read_toml, show_from_data
 
 NAME = re.compile(r"^[A-Za-z0-9_-]{1,32}$")     # figure, node and show keys: safe inside a Zenoh key
 POLICIES = ("continue", "stop_all")

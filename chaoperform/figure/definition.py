@@ -17,13 +17,13 @@ from typing import Any
 import numpy as np
 
 from chaoperform.bounds import BAUD, LOAD, MAX_ACCEL, MAX_SPEED, SERVO_ID, STALE_TIMEOUT, TEMPERATURE, Bound
+from chaoperform.buses import FIGURE_KINDS
 from chaoperform.buses.control_table import ModelSpec
 from chaoperform.errors import InputError
 from chaoperform.resources import Kind, available, bundled_dir, calibration_path, resolve
 
 ROBOTS_DIR = bundled_dir() / Kind.FIGURE.value
 SKELETONS_DIR = ROBOTS_DIR / "skeletons"
-BUS_KINDS = ("dynamixel", "feetech", "sim")
 FEETECH_PROTOCOLS = {"sts": 0.0, "scs": 1.0}
 ON_STOP = ("hold", "torque_off")
 EULER_LETTERS = "XYZ"
@@ -260,7 +260,7 @@ def _bus(path: Path, data: Any) -> BusConfig:
     for key in ("kind", "protocol", "model", "port", "baud"):
         if key not in data:
             raise InputError(path, f"bus.{key}", "missing")
-    kind = _string(path, "bus.kind", data["kind"], BUS_KINDS)
+    kind = _string(path, "bus.kind", data["kind"], FIGURE_KINDS)
     raw = data["protocol"]
     if kind == "feetech" and isinstance(raw, str):
         if raw.lower() not in FEETECH_PROTOCOLS:
@@ -268,11 +268,19 @@ def _bus(path: Path, data: Any) -> BusConfig:
         protocol = FEETECH_PROTOCOLS[raw.lower()]
     else:
         protocol = _number(path, "bus.protocol", raw)
-        allowed = (1.0, 2.0) if kind == "dynamixel" else (0.0, 1.0) if kind == "feetech" else (protocol,)
+        allowed = _protocols(kind) or (protocol,)
         if protocol not in allowed:
             raise InputError(path, "bus.protocol", f"{kind} protocol must be one of {list(allowed)}")
     return BusConfig(kind, protocol, _string(path, "bus.model", data["model"]),
                      _string(path, "bus.port", data["port"]), _bounded(path, "bus.baud", data["baud"], BAUD))
+
+
+def _protocols(kind: str) -> tuple[float, ...]:
+    """The protocol numbers a servo family's control tables define (none for a simulated bus)."""
+    from chaoperform.buses.dynamixel import models as dynamixel
+    from chaoperform.buses.feetech import models as feetech
+
+    return dynamixel.PROTOCOLS if kind == "dynamixel" else feetech.protocols() if kind == "feetech" else ()
 
 
 def _models(bus: BusConfig) -> dict[str, ModelSpec]:
@@ -285,7 +293,7 @@ def _models(bus: BusConfig) -> dict[str, ModelSpec]:
     elif bus.kind == "feetech":
         tables = [t for t in feetech.tables() if t.protocol == bus.protocol]
     else:
-        tables = [dynamixel.table_for(p) for p in dynamixel.TABLE_FILES] + list(feetech.tables())
+        tables = [*dynamixel.tables(), *feetech.tables()]
     return {name: spec for table in tables for name, spec in table.models.items()}
 
 

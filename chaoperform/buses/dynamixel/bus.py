@@ -29,7 +29,7 @@ import dynamixel_sdk as dxl
 from chaoperform.buses.base import BusTimeout, CommandRejected, HardwareError, ServoInfo, ServoState
 from chaoperform.buses.control_table import ModelSpec
 from chaoperform.buses.dynamixel import models
-from chaoperform.buses.dynamixel.protocol import CODES, ERR_ALERT
+from chaoperform.buses.dynamixel.codec import CODES, ERR_ALERT
 from chaoperform.buses.protection import Protection
 from chaoperform.buses.sdk_bus import SETTLE_MS, SdkBus
 from chaoperform.buses.serial_port import DEFAULT_TIMEOUT_MS, CheckedPort
@@ -62,7 +62,7 @@ class DynamixelBus(SdkBus):
                  call_timeout_s: float = 5.0, settle_ms: float = SETTLE_MS) -> None:
         if baud not in SDK_BAUDS:
             raise InputError(port, "baud", f"{baud} is not a Dynamixel baud rate; use one of {SDK_BAUDS}")
-        if float(protocol) not in models.TABLE_FILES:
+        if float(protocol) not in models.PROTOCOLS:
             raise InputError(port, "protocol", f"protocol {protocol} unknown; use 1 or 2")
         self.protocol = float(protocol)
         self.wide = self.protocol >= 2.0

@@ -12,6 +12,7 @@ INSTRUCTIONS = {
 }
 CODES = {name: code for code, name in INSTRUCTIONS.items()}
 BROADCAST_ID = 0xFE
+MAX_ID = 0xFC                       # the highest id a servo can have (0xFD is reserved)
 ERR_ALERT = 0x80                    # Protocol 2.0 status: hardware error, read Hardware Error Status
 ERR_RESULT_FAIL, ERR_INSTRUCTION, ERR_CRC, ERR_DATA_RANGE, ERR_DATA_LENGTH, ERR_DATA_LIMIT, ERR_ACCESS = range(1, 8)
 

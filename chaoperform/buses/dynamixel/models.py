@@ -1,4 +1,4 @@
-"""Dynamixel control tables (data files in tables/) and error-bit names."""
+"""The Dynamixel control tables (data files in tables/, one per protocol) and lookups over them."""
 
 from __future__ import annotations
 
@@ -9,6 +9,7 @@ from chaoperform.buses.control_table import ControlTable, ModelSpec, find_model,
 
 TABLES_DIR = Path(__file__).with_name("tables")
 TABLE_FILES = {2.0: "x_series.toml", 1.0: "ax_mx.toml"}
+PROTOCOLS = tuple(sorted(TABLE_FILES))
 DEFAULT_MODEL = {2.0: "XM430-W350", 1.0: "MX-28"}
 # Protocol 1.0 status error bits that are hardware faults (the others reject the instruction).
 HARDWARE_BITS_1 = ("input voltage", "overheat", "overload")
@@ -19,12 +20,17 @@ def table_for(protocol: float) -> ControlTable:
     return load_table(TABLES_DIR / TABLE_FILES[float(protocol)])
 
 
-def model(name: str) -> tuple[ControlTable, ModelSpec]:
-    """The table and spec of a model name, e.g. "XM430-W350" or "AX-12A"."""
-    return find_model([table_for(p) for p in TABLE_FILES], name)
+def tables() -> tuple[ControlTable, ...]:
+    return tuple(table_for(p) for p in PROTOCOLS)
+
+
+def lookup(model: str) -> tuple[ControlTable, ModelSpec]:
+    """Table and spec of a model name (e.g. "XM430-W350" or "AX-12A"); InputError naming the known models."""
+    return find_model(list(tables()), model)
 
 
 def model_name(protocol: float, number: int) -> str:
+    """Model name of a Model_Number on that protocol, or "model N" when unknown."""
     spec = table_for(protocol).model_by_number(number)
     return spec.name if spec is not None else f"model {number}"
 

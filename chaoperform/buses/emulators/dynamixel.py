@@ -14,7 +14,7 @@ from collections.abc import Iterable
 from pathlib import Path
 
 from chaoperform.buses.dynamixel import models
-from chaoperform.buses.dynamixel.protocol import (
+from chaoperform.buses.dynamixel.codec import (
     BROADCAST_ID, CODES, ERR_ACCESS, ERR_ALERT, ERR_DATA_LENGTH, ERR_DATA_LIMIT, ERR_INSTRUCTION,
     ERR_RESULT_FAIL, HEADER2, INSTRUCTIONS, checksum1, crc16, frame1, frame2, unstuff,
 )
@@ -30,7 +30,7 @@ class DynamixelServo(EmulatedServo):
     """An X-series (2.0) or AX/MX (1.0) servo, chosen by its model name."""
 
     def __init__(self, servo_id: int, model: str) -> None:
-        table, spec = models.model(model)
+        table, spec = models.lookup(model)
         self.wide = table.protocol >= 2.0
         self.ROLES = {"torque": "Torque_Enable", "goal": "Goal_Position", "present": "Present_Position",
                       "temperature": "Present_Temperature", "temperature_limit": "Temperature_Limit",

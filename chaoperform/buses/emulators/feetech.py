@@ -19,7 +19,7 @@ from chaoperform.buses.emulators.pty import Codec, EmulatedBus, EmulatedServo, I
 from chaoperform.buses.feetech import codec
 from chaoperform.buses.feetech.codec import BROADCAST_ID
 from chaoperform.buses.feetech.codec import Instruction as Op
-from chaoperform.buses.feetech.models import lookup, status_bits
+from chaoperform.buses.feetech.models import error_map, lookup
 
 STALL_CURRENT_UNITS = 2700 / 6.5  # Present_Current at full load: ~2.7 A in ~6.5 mA units
 
@@ -30,7 +30,7 @@ class FeetechServo(EmulatedServo):
              "temperature_limit": "Max_Temperature_Limit"}
 
     def __init__(self, servo_id: int, table: ControlTable, model: ModelSpec) -> None:
-        self._bits = {name: bit for bit, name in status_bits(table).items()}
+        self._bits = {name: bit for bit, name in error_map(table).items()}
         self.flash: bytearray | None = None
         super().__init__(servo_id, table, model)
         self.flash = self.memory[: table.eeprom_end]

@@ -1,5 +1,5 @@
-"""Feetech STS/SCS servos through scservo_sdk (feetech-servo-sdk): driver, wire codec, control tables as data."""
+"""Feetech back end: STS (protocol 0) and SCS (protocol 1) through scservo_sdk; tables in tables/."""
 
-from chaoperform.buses.feetech.driver import FeetechBus
+from chaoperform.buses.feetech.bus import FeetechBus
 
 __all__ = ["FeetechBus"]

@@ -26,9 +26,8 @@ import scservo_sdk as scs
 from scservo_sdk import scservo_def
 
 from chaoperform.buses.base import CommandRejected, HardwareError, ServoInfo, ServoState
-from chaoperform.buses.feetech import codec
+from chaoperform.buses.feetech import codec, models
 from chaoperform.buses.feetech.codec import Instruction, Packet
-from chaoperform.buses.feetech.models import lookup, model_name, status_bits, status_names
 from chaoperform.buses.protection import Protection
 from chaoperform.buses.sdk_bus import SdkBus
 from chaoperform.buses.serial_port import CheckedPort
@@ -53,12 +52,12 @@ class FeetechBus(SdkBus):
     sdk = scs
     port_class = FeetechPort
 
-    def __init__(self, port: str, baud: int = 1_000_000, model: str = "STS3215", *,
+    def __init__(self, port: str, baud: int = 1_000_000, model: str = models.DEFAULT_MODEL, *,
                  timeout_ms: float = DEFAULT_TIMEOUT_MS, scan_timeout_ms: float = 10.0, retries: int = 2,
                  call_timeout_s: float = 5.0) -> None:
         if baud not in SDK_BAUDS:
             raise InputError(port, "baud", f"{baud} is not a Feetech baud rate; use one of {SDK_BAUDS}")
-        self.table, self.spec = lookup(model)
+        self.table, self.spec = models.lookup(model)
         super().__init__(port, baud, timeout_ms=timeout_ms, scan_timeout_ms=scan_timeout_ms, retries=retries,
                          call_timeout_s=call_timeout_s)
         self.lock = self.table.extra["lock_register"]
@@ -147,7 +146,7 @@ class FeetechBus(SdkBus):
     def _configure(self, ids: list[int], limits: dict[int, tuple[int, int]],
                    profile: tuple[int, int] | None) -> list[str]:
         changes: list[str] = []
-        unload = sum(1 << bit for bit, name in status_bits(self.table).items() if name in UNLOAD)
+        unload = sum(1 << bit for bit, name in models.error_map(self.table).items() if name in UNLOAD)
         for servo_id in ids:
             wanted = {"Response_Status_Level": 1, "Return_Delay_Time": 0,
                       "Unloading_Condition": self._read(servo_id, "Unloading_Condition") | unload}
@@ -209,7 +208,7 @@ class FeetechBus(SdkBus):
             return self._unpack(rx, servo_id, n_reply, what)
         packet = self._retry(once, retries)
         if packet.code and hardware:
-            raise HardwareError(servo_id, packet.code, status_names(self.table, packet.code))
+            raise HardwareError(servo_id, packet.code, models.error_names(self.table, packet.code))
         return packet
 
     def _ping(self, servo_id: int, timeout_ms: float, retries: int) -> ServoInfo:
@@ -224,7 +223,7 @@ class FeetechBus(SdkBus):
                                     f"servo {servo_id} model", retries, hardware=False)
         values = self.table.decode_block(0, packet.params)
         number = values["Model_Number"]
-        return ServoInfo(servo_id, number, model_name(number),
+        return ServoInfo(servo_id, number, models.model_name(number),
                          values["Firmware_Major_Version"] * 100 + values["Firmware_Minor_Version"])
 
     def _read(self, servo_id: int, name: str) -> int:
@@ -252,5 +251,5 @@ class FeetechBus(SdkBus):
             id=servo_id, position=values["Present_Position"], temperature=float(values["Present_Temperature"]),
             load=values["Present_Load"] * self.spec.load_per_unit,
             voltage=values["Present_Voltage"] * self.voltage_unit,
-            hardware_error=bits, hardware_error_names=status_names(self.table, bits), time=time.monotonic(),
+            hardware_error=bits, hardware_error_names=models.error_names(self.table, bits), time=time.monotonic(),
         )

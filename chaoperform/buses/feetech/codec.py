@@ -14,6 +14,7 @@ from typing import NamedTuple
 
 HEADER = b"\xff\xff"
 BROADCAST_ID = 0xFE
+MAX_ID = 0xFD  # the highest id a servo can have
 
 
 class Instruction(IntEnum):

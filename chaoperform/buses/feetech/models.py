@@ -1,4 +1,4 @@
-"""The Feetech control tables (data files in tables/) and lookups over them."""
+"""The Feetech control tables (data files in tables/, one per series) and lookups over them."""
 
 from __future__ import annotations
 
@@ -7,12 +7,18 @@ from pathlib import Path
 
 from chaoperform.buses.control_table import ControlTable, ModelSpec, find_model, load_table
 
-TABLES = Path(__file__).with_name("tables")
+TABLES_DIR = Path(__file__).with_name("tables")
+DEFAULT_MODEL = "STS3215"
 
 
 @cache
 def tables() -> tuple[ControlTable, ...]:
-    return tuple(load_table(path) for path in sorted(TABLES.glob("*.toml")))
+    return tuple(load_table(path) for path in sorted(TABLES_DIR.glob("*.toml")))
+
+
+def protocols() -> tuple[float, ...]:
+    """The protocol numbers of the tables (0 = STS little-endian, 1 = SCS big-endian)."""
+    return tuple(sorted({table.protocol for table in tables()}))
 
 
 def lookup(model: str) -> tuple[ControlTable, ModelSpec]:
@@ -25,11 +31,11 @@ def model_name(number: int) -> str:
     return next((spec.name for table in tables() for spec in table.models.values() if spec.number == number), "")
 
 
-def status_bits(table: ControlTable) -> dict[int, str]:
-    """Bit -> fault name of the Status register (65) and of every reply's error byte."""
+def error_map(table: ControlTable) -> dict[int, str]:
+    """bit -> fault name of the Status register (65) and of every reply's error byte."""
     return {int(bit): name for bit, name in table.extra["status_error_bits"].items()}
 
 
-def status_names(table: ControlTable, bits: int) -> tuple[str, ...]:
-    names = status_bits(table)
+def error_names(table: ControlTable, bits: int) -> tuple[str, ...]:
+    names = error_map(table)
     return tuple(names.get(bit, f"bit {bit}") for bit in range(8) if bits & (1 << bit))
