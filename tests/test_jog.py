@@ -14,14 +14,21 @@ import subprocess
 import sys
 import tomllib
 
+import numpy as np
 import pytest
+from hypothesis import given, settings
+from hypothesis import strategies as st
+from rich.console import Console
 from test_bus_common_calibrate import copy_figure
 
 from chaoperform.buses.emulators.audit import audit_goals, goal_writes
 from chaoperform.buses.emulators.dynamixel import dynamixel_bus
 from chaoperform.buses.emulators.feetech import feetech_bus
 from chaoperform.cli import main
-from chaoperform.commands.jog import jog_figure
+from chaoperform.buses.sim import SimBus
+from chaoperform.commands.jog import Jog, jog_figure
+from chaoperform.figure.gate import SafetyGate
+from chaoperform.live.busworker import BusWorker
 from chaoperform.figure.definition import load_figure
 
 pytestmark = pytest.mark.skipif(sys.platform == "win32", reason="pseudo-terminals need a POSIX system")
@@ -130,3 +137,22 @@ def test_single_keys_from_a_terminal(tmp_path):
     assert proc.returncode == 0, err
     rows = tomllib.loads(path.with_name("marionette.calibration.toml").read_text())["servo"]
     assert rows == {"r_el": {"upper": pytest.approx(STEP, abs=TICK_RAD)}}
+
+
+MARIONETTE = jog_figure(load_figure("marionette"), load_figure("marionette"), SPEED)
+GATE = SafetyGate(MARIONETTE, rate_hz=RATE)
+WORDS = st.one_of(st.sampled_from(["+", "---", "n", "p", "l", "u", "w", "h", "5", "r_el", "0", "99"]),
+                  st.text(max_size=12))
+
+
+@settings(max_examples=300, deadline=None)
+@given(st.lists(WORDS, max_size=30))
+def test_any_command_words_keep_every_target_inside_the_gate(words):
+    worker = BusWorker(SimBus(MARIONETTE, realtime=False), MARIONETTE, rate_hz=RATE)   # not started: queues only
+    jog = Jog(MARIONETTE, GATE, worker, STEP, Console(file=io.StringIO()))
+    written: list[dict] = []
+    for word in words:
+        assert jog.do(word, written.append) is (word not in ("q", "quit"))
+        assert np.all(jog.target >= GATE.lower - 1e-12) and np.all(jog.target <= GATE.upper + 1e-12)
+        assert 0 <= jog.selected < len(MARIONETTE)
+    assert len(written) == words.count("w")

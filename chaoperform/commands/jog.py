@@ -99,7 +99,7 @@ class Jog:
         names = self.figure.names
         if word in ("q", "quit"):
             return False
-        if word in names or word.isdigit() and int(word) in self.figure.ids:
+        if word in names or word.isascii() and word.isdigit() and int(word) in self.figure.ids:
             self.selected = names.index(word) if word in names else list(self.figure.ids).index(int(word))
             self._say()
         elif word in ("n", "p"):
