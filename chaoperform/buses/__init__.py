@@ -1,7 +1,18 @@
-"""Servo buses: the protocol (base.py), back ends (dynamixel/, feetech/, sim, record) and emulators.
+"""Servo buses: the protocol every back end implements, the back ends, and emulators to rehearse on.
+
+  base.py              Bus, its typed errors, ServoInfo / ServoState, DEFAULT_BAUD
+  sdk_bus.py           what the two vendor-SDK back ends share (owner thread, retries, sync read and write)
+  dynamixel/, feetech/ one vendor each, the same shape: bus.py (the Bus over the vendor's SDK), codec.py (the
+                       wire format: instruction codes, framing, checksum), models.py (the control tables in
+                       tables/*.toml and lookups over them: tables, lookup, model_name, error_map, error_names,
+                       DEFAULT_MODEL)
+  sim.py, record.py    the MuJoCo-simulated figure; a recorder around another bus (or a dry run)
+  emulators/           stateful emulators of both vendors on pseudo-terminals, for the unmodified SDKs
+  control_table.py, serial_port.py, owner.py, protection.py: shared pieces
 
 `open_bus(kind, figure, port=None, baud=None, **options)` builds the back end a figure names (or `kind`),
-opens it and returns it; use it as a context manager to close it again.
+opens it and returns it; use it as a context manager to close it again. BACKENDS, FIGURE_KINDS and
+SERIAL_KINDS are the one list of bus kinds: what a show may name, a figure, and a serial port.
 """
 
 from __future__ import annotations
@@ -9,7 +20,7 @@ from __future__ import annotations
 from collections.abc import Callable
 from typing import Any
 
-from chaoperform.buses.base import Bus
+from chaoperform.buses.base import DEFAULT_BAUD, Bus
 from chaoperform.errors import InputError
 
 
@@ -65,7 +76,6 @@ BUILDERS: dict[str, Callable[[Any, str, int, dict[str, Any]], Bus]] = {
 BACKENDS = tuple(BUILDERS)                                     # what a show or --backend may name
 FIGURE_KINDS = tuple(k for k in BACKENDS if k != "record")     # a figure's bus.kind (record wraps one of them)
 SERIAL_KINDS = tuple(k for k in FIGURE_KINDS if k != "sim")    # servo families on a serial port
-DEFAULT_BAUD = 1_000_000
 
 
 def open_bus(kind: str | None, figure: Any, port: str | None = None, baud: int | None = None,

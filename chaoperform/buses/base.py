@@ -12,6 +12,8 @@ from dataclasses import dataclass, field
 
 from chaoperform.buses.protection import Protection, protections
 
+DEFAULT_BAUD = 1_000_000     # what a bus opens at when neither the caller nor a figure says
+
 
 class BusError(Exception):
     """Base of all bus failures."""

@@ -29,6 +29,7 @@ import threading
 from collections.abc import Callable
 from pathlib import Path
 
+from chaoperform.buses import DEFAULT_BAUD
 from chaoperform.buses.dynamixel import models as dynamixel_models
 from chaoperform.buses.emulators.pty import FAULT_KINDS, EmulatedBus, Fault
 from chaoperform.buses.feetech import models as feetech_models
@@ -67,7 +68,7 @@ def configure(parser: argparse.ArgumentParser) -> None:
     parser.add_argument("--fault", action="append", default=[], metavar="KIND[:ID[:VALUE]]",
                         help=f"inject a fault (repeatable): {', '.join(FAULT_KINDS)}")
     parser.add_argument("--baud", type=int, help="the servos' baud rate; they ignore a host at another rate "
-                        "(default: the figure's, else 1000000; Dynamixel only)")
+                        f"(default: the figure's, else {DEFAULT_BAUD}; Dynamixel only)")
     parser.add_argument("--record", help="append every host instruction to this JSON-lines file")
     parser.add_argument("--link", help="also make this path a symlink to the pty (replaced if it is a link)")
 
@@ -86,7 +87,7 @@ def _servos(args: argparse.Namespace) -> tuple[list[tuple[int, str]], dict[int, 
     if not args.ids:
         raise InputError("emulate", None, "give --figure NAME or --ids 1-6")
     model = args.model or DEFAULT_MODEL[args.kind]
-    return [(i, model) for i in parse_ids(args.ids, args.kind)], {}, args.baud or 1_000_000
+    return [(i, model) for i in parse_ids(args.ids, args.kind)], {}, args.baud or DEFAULT_BAUD
 
 
 def run(args: argparse.Namespace) -> int:

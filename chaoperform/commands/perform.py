@@ -29,8 +29,8 @@ from dataclasses import replace
 from pathlib import Path
 
 from chaoperform import bounds
-from chaoperform.console.address import DEFAULT as DEFAULT_CONSOLE
 from chaoperform.buses import BACKENDS
+from chaoperform.console.address import DEFAULT as DEFAULT_CONSOLE
 from chaoperform.errors import InputError
 from chaoperform.live.cues.base import CueBoard, CueInput
 from chaoperform.live.cues.keyboard import KeyboardInput

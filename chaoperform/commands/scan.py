@@ -27,7 +27,7 @@ from dataclasses import dataclass
 from rich.console import Console
 from rich.table import Table
 
-from chaoperform.buses import SERIAL_KINDS, open_bus
+from chaoperform.buses import DEFAULT_BAUD, SERIAL_KINDS, open_bus
 from chaoperform.buses.base import BusError
 from chaoperform.buses.dynamixel import codec as dynamixel_codec
 from chaoperform.buses.dynamixel import models as dynamixel_models
@@ -62,7 +62,7 @@ def configure(parser: argparse.ArgumentParser) -> None:
     parser.add_argument("--bus", choices=SERIAL_KINDS, help="servo family (default: the figure's)")
     parser.add_argument("--port", help="serial port, e.g. /dev/ttyUSB0 or an emulator's pty (default: the figure's)")
     parser.add_argument("--baud", help="baud rate, a comma-separated list, or all (factory defaults first); "
-                        "default: the figure's, else 1000000")
+                        f"default: the figure's, else {DEFAULT_BAUD}")
     parser.add_argument("--protocol", type=float, choices=dynamixel_models.PROTOCOLS,
                         help="Dynamixel protocol: 2 (X series) or 1 (AX/MX); default: the figure's, else 2")
     parser.add_argument("--model", help="Feetech series model used for decoding "
@@ -110,7 +110,7 @@ def target(args: argparse.Namespace) -> Target:
         options["protocol"] = protocol or 2.0
     if model:
         options["model"] = model
-    return Target(kind, port, parse_bauds(baud or "1000000", kind), ids, options, expected)
+    return Target(kind, port, parse_bauds(baud or str(DEFAULT_BAUD), kind), ids, options, expected)
 
 
 def parse_bauds(text: str, kind: str) -> list[int]:

@@ -26,7 +26,7 @@ from collections.abc import Iterable, Mapping
 
 import dynamixel_sdk as dxl
 
-from chaoperform.buses.base import BusTimeout, CommandRejected, HardwareError, ServoInfo, ServoState
+from chaoperform.buses.base import DEFAULT_BAUD, BusTimeout, CommandRejected, HardwareError, ServoInfo, ServoState
 from chaoperform.buses.control_table import ModelSpec
 from chaoperform.buses.dynamixel import models
 from chaoperform.buses.dynamixel.codec import CODES, ERR_ALERT
@@ -56,7 +56,7 @@ class DynamixelBus(SdkBus):
     sdk = dxl
     port_class = DynamixelPort
 
-    def __init__(self, port: str, baud: int = 1_000_000, protocol: float = 2.0, *,
+    def __init__(self, port: str, baud: int = DEFAULT_BAUD, protocol: float = 2.0, *,
                  models_by_id: Mapping[int, str] | None = None, model: str | None = None,
                  timeout_ms: float = DEFAULT_TIMEOUT_MS, scan_timeout_ms: float = 10.0, retries: int = 2,
                  call_timeout_s: float = 5.0, settle_ms: float = SETTLE_MS) -> None:

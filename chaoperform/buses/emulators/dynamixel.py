@@ -13,6 +13,7 @@ from __future__ import annotations
 from collections.abc import Iterable
 from pathlib import Path
 
+from chaoperform.buses.base import DEFAULT_BAUD
 from chaoperform.buses.dynamixel import models
 from chaoperform.buses.dynamixel.codec import (
     BROADCAST_ID, CODES, ERR_ACCESS, ERR_ALERT, ERR_DATA_LENGTH, ERR_DATA_LIMIT, ERR_INSTRUCTION,
@@ -327,7 +328,7 @@ class DynamixelCodec(Codec):
         return []
 
 
-def dynamixel_bus(servos: Iterable[tuple[int, str]], *, protocol: float | None = None, baud: int = 1_000_000,
+def dynamixel_bus(servos: Iterable[tuple[int, str]], *, protocol: float | None = None, baud: int = DEFAULT_BAUD,
                   record: str | Path | None = None, seed: int = 0, history: int | None = None) -> EmulatedBus:
     """An emulated Dynamixel bus with (id, model name) servos listening at `baud` (they answer a host at that
     rate only, as on a real bus); the protocol follows the models' table. `history`: see EmulatedBus."""

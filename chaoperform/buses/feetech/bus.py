@@ -25,7 +25,7 @@ from contextlib import contextmanager
 import scservo_sdk as scs
 from scservo_sdk import scservo_def
 
-from chaoperform.buses.base import CommandRejected, HardwareError, ServoInfo, ServoState
+from chaoperform.buses.base import DEFAULT_BAUD, CommandRejected, HardwareError, ServoInfo, ServoState
 from chaoperform.buses.feetech import codec, models
 from chaoperform.buses.feetech.codec import Instruction, Packet
 from chaoperform.buses.protection import Protection
@@ -52,7 +52,7 @@ class FeetechBus(SdkBus):
     sdk = scs
     port_class = FeetechPort
 
-    def __init__(self, port: str, baud: int = 1_000_000, model: str = models.DEFAULT_MODEL, *,
+    def __init__(self, port: str, baud: int = DEFAULT_BAUD, model: str = models.DEFAULT_MODEL, *,
                  timeout_ms: float = DEFAULT_TIMEOUT_MS, scan_timeout_ms: float = 10.0, retries: int = 2,
                  call_timeout_s: float = 5.0) -> None:
         if baud not in SDK_BAUDS:
