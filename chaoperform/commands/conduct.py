@@ -4,10 +4,12 @@ The show file's [[figure]] tables name each figure, its node and its part; the c
 `ensemble.join_timeout`) for every node to join and finish its soft start, then starts all of them on one
 show clock. OSC (the show's [osc] port), SIGINT/SIGTERM and the show's end reach every node; the operator
 display lists each node's phase, and a node that dies or stops protectively is reported at once.
+--console serves the operator console in the browser, one panel per figure (see docs/console.md).
 
 Examples:
   chaoperform conduct shows/trio.toml                         # listens on the show's endpoint
   chaoperform conduct shows/trio.toml --listen tcp/0.0.0.0:7447 --duration 120 --osc-port 9000
+  chaoperform conduct shows/trio.toml --console 127.0.0.1:8765   # the page: the printed address
 """
 
 from __future__ import annotations
@@ -16,7 +18,7 @@ import argparse
 from pathlib import Path
 
 from chaoperform.commands.node import add_endpoints, check_endpoints
-from chaoperform.commands.perform import _duration
+from chaoperform.commands.perform import DEFAULT_CONSOLE, _console_address, _duration
 from chaoperform.live.outcome import EXIT_CODES_HELP
 
 
@@ -28,6 +30,9 @@ def configure(parser: argparse.ArgumentParser) -> None:
                         help="show length in seconds, or 'endless' (default: the show's)")
     parser.add_argument("--osc-port", type=int, metavar="PORT", help="UDP port for OSC cues (0 = any free port)")
     parser.add_argument("--no-osc", action="store_true", help="do not listen for OSC cues")
+    parser.add_argument("--console", nargs="?", const=DEFAULT_CONSOLE, type=_console_address, metavar="HOST:PORT",
+                        help=f"serve the operator console, one panel per figure (default {DEFAULT_CONSOLE}; "
+                             "port 0 = any free)")
     parser.add_argument("--log", type=Path, metavar="FILE", help="the conductor's JSON-lines log")
 
 
@@ -40,7 +45,7 @@ def run(args: argparse.Namespace) -> int:
     if args.osc_port is not None and not 0 <= args.osc_port <= 65535:
         raise InputError("--osc-port", None, f"must be 0..65535, got {args.osc_port}")
     conductor = Conductor(load_ensemble(args.show), listen=tuple(args.listen), connect=tuple(args.connect),
-                          osc_port=args.osc_port, osc=not args.no_osc, log=args.log)
+                          osc_port=args.osc_port, osc=not args.no_osc, console=args.console, log=args.log)
     if args.duration is not None:
         conductor.duration = None if args.duration == "endless" else args.duration
     return int(conductor.run())

@@ -1,7 +1,10 @@
-"""The operator console in the browser: live figure view, servo health, cue log and cue controls."""
+"""The operator console in the browser: live figure view, servo health, cue log and cue controls.
+
+`server.ConsoleServer` serves the page (`server.ConsoleInput` for one show); `panel.Panel` is one runtime's
+panel, `ensemble.NodePanel` one ensemble node's. Importing this package loads only the address parser, so the
+command line stays quick; the web stack is imported when a console is opened.
+"""
 
 from chaoperform.console.address import DEFAULT, parse_address
-from chaoperform.console.panel import Panel
-from chaoperform.console.server import ConsoleInput, ConsoleServer
 
-__all__ = ["DEFAULT", "ConsoleInput", "ConsoleServer", "Panel", "parse_address"]
+__all__ = ["DEFAULT", "parse_address"]

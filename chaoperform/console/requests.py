@@ -4,13 +4,16 @@ A request body is one JSON object of at most BODY_LIMIT bytes: {"cue": NAME} or 
 NAME one of the show cues (chaoperform.live.cues.base.CUE_VALUES) or "fader", V a number, a string of at
 most WORD_LIMIT characters, or null. Anything else is a `BadRequest` with the reason (the server answers 400
 and logs the refusal). What passes is handed, unchanged, to `CueRules.post` / `post_fader`: the same path and
-the same range checks as an OSC cue. `RateLimit` bounds how many requests a second the console takes.
+the same range checks as an OSC cue. `RateLimit` bounds how many requests a second one client may send;
+`ClientLimits` keeps one per client, so a flood from one cannot throttle another.
 """
 
 from __future__ import annotations
 
 import json
 import time
+from collections import OrderedDict
+from collections.abc import Hashable
 
 from chaoperform.live.cues.base import CUE_VALUES, CueBoard
 from chaoperform.live.cues.rules import WORD_LIMIT, CueRules
@@ -76,3 +79,19 @@ class RateLimit:
             return False
         self.tokens -= 1.0
         return True
+
+
+class ClientLimits:
+    """One `RateLimit` per client key; at most `clients` kept (the one heard from least recently goes first)."""
+
+    def __init__(self, rate: float, burst: int, clients: int = 256, clock=time.monotonic) -> None:
+        self.rate, self.burst, self.clients, self.clock = rate, burst, clients, clock
+        self._buckets: OrderedDict[Hashable, RateLimit] = OrderedDict()
+
+    def take(self, key: Hashable) -> bool:
+        """True if a request from `key` may pass now (and counts it)."""
+        bucket = self._buckets.pop(key, None) or RateLimit(self.rate, self.burst, self.clock)
+        self._buckets[key] = bucket
+        if len(self._buckets) > self.clients:
+            self._buckets.popitem(last=False)
+        return bucket.take()

@@ -2,13 +2,16 @@
 
 Routes: GET / (the page), GET /static/NAME (its script and style), WebSocket /ws (read-only: a "describe"
 message with each panel's figure, then a "state" message with every panel's snapshot 10 times a second,
-and a last one with "final": true when the show has ended), POST /api/cue (a cue for one panel; needs the
-token in the X-Console-Token header: without it 403 and a refusal in the show's cue log).
+and a last one with "final": true when the show has ended), POST /api/cue?panel=NAME (a cue for one panel,
+or with panel "*" or none for every figure; needs the token in the X-Console-Token header: without it 403
+and a refusal in the show's cue log).
 
-`ConsoleServer` holds panels by name, each with the CueRules and CueBoard its cues go to: one for a single
-show (`ConsoleInput`), or one per figure when an ensemble conductor adds them with `add_panel`. A slow
-browser only ever gets the latest snapshot (one-slot queue per client); clients, request sizes and the
-request rate are bounded.
+`ConsoleServer` holds panels by name, each with the CueRules and CueBoard its cues go to and a route (text
+appended to the cue's source, by which a conductor tells the figure it addresses): one for a single show
+(`ConsoleInput`), or one per figure when an ensemble conductor adds them with `add_panel`, plus `route_all`
+for cues to every figure. A slow browser only ever gets the latest snapshot (one-slot queue per client);
+clients and request sizes are bounded, and the request rate per client (its address, with or without the
+token: a flood without it never throttles the operator).
 """
 
 from __future__ import annotations
@@ -29,8 +32,8 @@ from starlette.routing import Route, WebSocketRoute
 from starlette.websockets import WebSocket
 
 from chaoperform.console.address import bind
-from chaoperform.console.panel import Panel
-from chaoperform.console.requests import BODY_LIMIT, BadRequest, RateLimit, parse_cue, post
+from chaoperform.console.panel import FigurePanel, Panel
+from chaoperform.console.requests import BODY_LIMIT, BadRequest, ClientLimits, parse_cue, post
 from chaoperform.live.cues.base import CueBoard
 from chaoperform.live.cues.rules import CueRules
 
@@ -44,9 +47,9 @@ FINAL_WAIT_S = 2.0          # close() waits this long for the final state to go 
 
 @dataclass
 class _Target:
-    panel: Panel
     rules: CueRules
     board: CueBoard
+    route: str = ""
 
 
 class ConsoleServer:
@@ -56,10 +59,12 @@ class ConsoleServer:
         self.sock = bind(host, port)
         self.host, self.port = self.sock.getsockname()[:2]
         self.token = token or secrets.token_urlsafe(16)
+        self.panels: dict[str, FigurePanel] = {}
         self.targets: dict[str, _Target] = {}
+        self._everyone: _Target | None = None
         self.final = False
         self._clients: set[asyncio.Queue] = set()
-        self._limit = RateLimit(CUE_RATE, CUE_BURST)
+        self._limits = ClientLimits(CUE_RATE, CUE_BURST)
         self._loop: asyncio.AbstractEventLoop | None = None
         self._publisher: asyncio.Task | None = None
         app = Starlette(routes=[Route("/", self._index), Route("/static/{name}", self._static),
@@ -77,9 +82,25 @@ class ConsoleServer:
         host = f"[{self.host}]" if ":" in self.host else self.host
         return f"http://{host}:{self.port}/"
 
-    def add_panel(self, panel: Panel, rules: CueRules, board: CueBoard) -> None:
-        """One figure's panel, with the rules and board its cues go through (before `start`)."""
-        self.targets[panel.name] = _Target(panel, rules, board)
+    def announcement(self) -> str:
+        """The line printed at start: the operator's address (with the token) and the view-only one."""
+        return f"console: {self.url}#token={self.token}  (cues need the token; {self.url} alone is view-only)"
+
+    def add_panel(self, panel: FigurePanel, rules: CueRules, board: CueBoard, route: str = "") -> None:
+        """One figure's panel, with the rules and board its cues go through, `route` added to their source."""
+        self.panels[panel.name] = panel
+        self.targets[panel.name] = _Target(rules, board, route)
+
+    def route_all(self, rules: CueRules, board: CueBoard) -> None:
+        """Where cues for every figure (panel "*") go; without it, "*" is the only panel's."""
+        self._everyone = _Target(rules, board)
+
+    def _target(self, wanted: str) -> _Target | None:
+        if wanted != "*":
+            return self.targets.get(wanted)
+        if self._everyone is not None or len(self.targets) != 1:
+            return self._everyone
+        return next(iter(self.targets.values()))
 
     def start(self) -> None:
         self._thread.start()
@@ -105,13 +126,13 @@ class ConsoleServer:
 
     def _describe(self) -> str:
         return json.dumps({"type": "describe", "panels": [
-            {**t.panel.describe(), "pieces": list(t.rules.pieces), "systems": list(t.rules.systems),
+            {**panel.describe(), "pieces": list(t.rules.pieces), "systems": list(t.rules.systems),
              "tempo_range": list(t.rules.tempo.range), "tempo_unit": t.rules.tempo.unit}
-            for t in self.targets.values()]})
+            for panel, t in zip(self.panels.values(), self.targets.values())]})
 
     def _state(self) -> str:
         return json.dumps({"type": "state", "final": self.final,
-                           "panels": [t.panel.snapshot() for t in self.targets.values()]})
+                           "panels": [panel.snapshot() for panel in self.panels.values()]})
 
     def _offer(self, text: str) -> None:
         for queue in self._clients:
@@ -170,11 +191,15 @@ class ConsoleServer:
         source = f"console {client.host}:{client.port}" if client else "console"
         if int(request.headers.get("content-length") or 0) > BODY_LIMIT:
             return JSONResponse({"accepted": False, "reason": f"request over {BODY_LIMIT} bytes"}, 413)
-        if not self._limit.take():
+        token = request.headers.get(TOKEN_HEADER, "")
+        authorised = secrets.compare_digest(token.encode(), self.token.encode())
+        if not self._limits.take((authorised, client.host if client else "")):
             return JSONResponse({"accepted": False, "reason": "too many cues a second"}, 429)
-        target = self.targets.get(request.query_params.get("panel", "")) or next(iter(self.targets.values()), None)
+        wanted = request.query_params.get("panel", "*")
+        target = self._target(wanted)
         if target is None:
-            return JSONResponse({"accepted": False, "reason": "no show attached yet"}, 503)
+            return JSONResponse({"accepted": False, "reason": f"no panel {wanted[:32]!r}"}, 404)
+        source += target.route
         body = await _body(request)
         try:
             name, value = parse_cue(body)
@@ -182,8 +207,7 @@ class ConsoleServer:
             name, value, problem = "console", body[:32], str(why)
         else:
             problem = None
-        token = request.headers.get(TOKEN_HEADER, "")
-        if not secrets.compare_digest(token.encode(), self.token.encode()):
+        if not authorised:
             target.board.refuse(name, value, source, "no or wrong console token (the page is view-only without it)")
             return JSONResponse({"accepted": False, "reason": "no or wrong token: view-only"}, 403)
         if problem is not None:
@@ -222,8 +246,7 @@ class ConsoleInput:
 
     def start(self) -> None:
         self.server.start()
-        print(f"console: {self.server.url}#token={self.server.token}  (cues need the token; "
-              f"{self.server.url} alone is view-only)", flush=True)
+        print(self.server.announcement(), flush=True)
 
     def close(self) -> None:
         self.server.close()

@@ -5,7 +5,8 @@ accepted its part and finished its soft start, then announces show time 0 `start
 from OSC, the keyboard or a signal are validated by the show's rules, stamped with the show time they take
 effect (`cue_lead` ahead; a stop at once) and sent to every node. Node status (phase, show time, lateness,
 temperatures, faults) is logged and shown; a node that dies or stops protectively is reported at once, and
-`on_node_fault` decides whether the others go on or stop together.
+`on_node_fault` decides whether the others go on or stop together. With `console=(host, port)` the operator
+console serves one panel per figure from the same node statuses; its cues take the same path as OSC's.
 """
 
 from __future__ import annotations
@@ -15,6 +16,7 @@ import sys
 import threading
 import time
 import uuid
+from collections import deque
 from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Any
@@ -31,6 +33,7 @@ LOOP_S = 0.005
 OFFER_TIMEOUT_S = 60.0     # a node loads its pieces (and corpus) before it answers an offer
 END_TIMEOUT_S = 40.0       # after a stop, nodes get this long to report their end
 GONE_GRACE_S = 0.5         # a node's token gone without its final status for this long: the node died
+CUE_LOG = 32               # cues and refusals the console's panels show
 
 
 TO_FIGURE = " -> figure "     # marks, in a cue's source, the one figure an OSC cue addresses
@@ -92,7 +95,7 @@ class NodeView:
 
 class Conductor:
     def __init__(self, ensemble: Ensemble, *, listen: tuple[str, ...] = (), connect: tuple[str, ...] = (),
-                 osc_port: int | None = None, osc: bool = True,
+                 osc_port: int | None = None, osc: bool = True, console: tuple[str, int] | None = None,
                  log: Path | None = None, announce=print) -> None:
         self.ensemble = ensemble
         self.spec = ensemble.spec
@@ -102,6 +105,12 @@ class Conductor:
         self.duration = ensemble.show.duration      # seconds of show time; None: until stopped
         self.osc_port = osc_port
         self.osc = osc
+        self.console = None
+        if console is not None:                          # bound now: a taken port is refused before anything starts
+            from chaoperform.console.server import ConsoleServer
+
+            self.console = ConsoleServer(*console)
+        self.cue_log: deque[tuple[float, str, str, str, str]] = deque(maxlen=CUE_LOG)
         self.log_path = log or ensemble.show.log.with_name(
             f"{ensemble.show.log.name.removesuffix('.log.jsonl')}.conductor.log.jsonl")
         self.announce = announce
@@ -136,6 +145,7 @@ class Conductor:
                            else self.osc_port,
                            dispatcher=lambda board, rules, status: FigureDispatcher(board, rules, status, figures))
             osc.status = self.status_message
+        console = self._open_console(self.console) if self.console is not None else None
         session = zenoh.open(config(listen=self.listen, connect=self.connect, multicast=self.spec.multicast,
                                     lease_ms=self.spec.lease_ms, extra=self._security()))
         declared: list[Any] = []
@@ -165,6 +175,8 @@ class Conductor:
             self._wait_end()
             return self._outcome()
         finally:
+            if console is not None:
+                console.close()                          # every page gets the nodes' final states
             self._stop_beats.set()
             self._restore_signals(previous)
             if osc is not None:
@@ -358,7 +370,26 @@ class Conductor:
                                            "enable_mtls": t.enable_mtls}
         return extra
 
+    def _open_console(self, server):
+        """Start the console: one panel per figure, cues through the show's rules onto this board."""
+        from chaoperform.console.ensemble import NodePanel
+        from chaoperform.figure.definition import load_figure
+
+        for name, view in self.nodes.items():
+            panel = NodePanel(name, load_figure(self.ensemble.parts[name].figure), view, self.cue_log,
+                              self.rules.tempo.unit)
+            server.add_panel(panel, self.rules, self.board, route=f"{TO_FIGURE}{name}")
+        server.route_all(self.rules, self.board)
+        server.start()
+        self.announce(server.announcement(), flush=True)
+        return server
+
     def _record(self, kind: str, **fields: Any) -> None:
+        if kind in ("cue", "stop"):
+            note = "" if fields.get("accepted", True) else str(fields.get("note", ""))
+            self.cue_log.append((round(self.show_time(), 3), str(fields.get("cue", kind)),
+                                 str(fields.get("source", fields.get("reason", ""))), note,
+                                 str(fields.get("target", "*"))))
         if self.log is not None:
             self.log.record(kind, round(self.show_time(), 4), **fields)
 

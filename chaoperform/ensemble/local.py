@@ -28,10 +28,11 @@ def free_tcp_port() -> int:
 
 
 def perform_here(ensemble: Ensemble, *, duration: float | None | str = None, osc_port: int | None = None,
-                 osc: bool = True, backend: str | None = None, log: Path | None = None) -> int:
+                 osc: bool = True, console: tuple[str, int] | None = None, backend: str | None = None,
+                 log: Path | None = None) -> int:
     """Run every figure's node here and conduct them; returns the conductor's exit code."""
     endpoint = f"tcp/127.0.0.1:{free_tcp_port()}"
-    conductor = Conductor(ensemble, listen=(endpoint,), osc_port=osc_port, osc=osc, log=log)
+    conductor = Conductor(ensemble, listen=(endpoint,), osc_port=osc_port, osc=osc, console=console, log=log)
     if duration is not None:
         conductor.duration = None if duration == "endless" else float(duration)
     folder = conductor.log_path.parent

@@ -10,14 +10,17 @@ function field(root, name) { return root.querySelector(`[data-f="${name}"]`); }
 function text(v, digits) { return v === null || v === undefined ? "-" : (digits === undefined ? String(v) : Number(v).toFixed(digits)); }
 function cls(el, base, level) { el.className = `${base} ${level}`; }
 
+// panel "*": every figure (an ensemble's conductor forwards it to all nodes; a single show's only panel)
 async function cue(panel, name, value) {
   const body = value === undefined ? {cue: name} : {cue: name, value};
   const reply = panels.get(panel) ? field(panels.get(panel).root, "reply") : null;
+  const to = panels.size > 1 && $("all").checked ? "*" : panel;
   try {
-    const r = await fetch(`/api/cue?panel=${encodeURIComponent(panel)}`, {method: "POST",
+    const r = await fetch(`/api/cue?panel=${encodeURIComponent(to)}`, {method: "POST",
       headers: {"Content-Type": "application/json", "X-Console-Token": token}, body: JSON.stringify(body)});
     const answer = await r.json();
-    if (reply) reply.textContent = answer.accepted ? `${name}: sent` : `${name}: refused (${answer.reason})`;
+    const where = to === "*" && panels.size > 1 ? " to every figure" : "";
+    if (reply) reply.textContent = answer.accepted ? `${name}: sent${where}` : `${name}: refused (${answer.reason})`;
   } catch (err) {
     if (reply) reply.textContent = `${name}: not sent (${err})`;
   }
@@ -27,6 +30,7 @@ function build(describe) {
   const main = $("panels");
   main.replaceChildren();
   panels.clear();
+  $("every").hidden = describe.panels.length < 2;
   for (const d of describe.panels) {
     const root = $("panel-template").content.firstElementChild.cloneNode(true);
     root.dataset.panel = d.name;
@@ -74,6 +78,7 @@ function draw(p, s) {
   const canvas = field(p.root, "canvas"), ctx = canvas.getContext("2d");
   const proj = project(p, Number(field(p.root, "azimuth").value));
   const shapes = p.describe.shapes, items = [];
+  if (!s.pose.length) return;                       // nothing reported yet (an ensemble node still loading)
   let lo = [Infinity, Infinity], hi = [-Infinity, -Infinity];
   s.pose.forEach((flat, i) => {
     const pts = [];
@@ -186,7 +191,7 @@ function connect() {
   };
 }
 
-function stopAll() { for (const name of panels.keys()) cue(name, "stop"); }
+function stopAll() { cue("*", "stop"); }         // one stop for every figure, whatever the checkbox says
 $("stop").disabled = !token;
 $("stop").onclick = stopAll;
 $("access").textContent = token ? "operator" : "view-only";
