@@ -58,7 +58,7 @@ def build_case(files: list[str]) -> dict:
     """In this process: load + build (no cache), then a cold open (build + save) and a warm one."""
     from chaoperform.corpus.discretise import Cluster
     from chaoperform.corpus.model import build_model
-    from chaoperform.corpus.options import open_model
+    from chaoperform.corpus.service import open_model
     from chaoperform.corpus.sources import Genre, load_corpus
     from chaoperform.motion.io import load_motion
 
@@ -85,7 +85,7 @@ def build_case(files: list[str]) -> dict:
 
 def query_case(files: list[str]) -> dict:
     from chaoperform.corpus.discretise import Cluster
-    from chaoperform.corpus.options import open_model
+    from chaoperform.corpus.service import open_model
     from chaoperform.corpus.smoother import Options, Smoother
     from chaoperform.corpus.sources import Genre
     from chaoperform.motion.io import load_motion

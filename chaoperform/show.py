@@ -19,6 +19,7 @@ from typing import Any
 from chaoperform import bounds
 from chaoperform.bounds import Bound, finite_number
 from chaoperform.buses import BACKENDS
+from chaoperform.corpus.choices import KINDS
 from chaoperform.errors import InputError
 from chaoperform.live.cues.base import CUE_VALUES, NUMBER_CUES
 from chaoperform.resources import Kind, available, resolve
@@ -35,6 +36,8 @@ class PieceSpec:
     corpus: tuple[Path, ...] = ()
     smoothing: str = "path"
     attribution: str = ""
+    discretise: str = "cluster"  # corpus postures as clusters, exact symbols or a library of named postures
+    library: Path | None = None  # the named postures (.poses.json) for discretise = "library"
 
 
 @dataclass(frozen=True)
@@ -313,11 +316,14 @@ def _pieces(c: _Checker, data: Any) -> dict[str, PieceSpec]:
         t = c.table(table, where, spec_fields(PieceSpec, {
             "source": c.source_file, "keyframes": _keyframes(c), "corpus": _corpus(c),
             "smoothing": c.string(SMOOTHING), "attribution": c.string(),
+            "discretise": c.string(KINDS), "library": c.source_file,
         }))
         if t["source"] is None:
             raise c.fail(f"{where}.source", "missing: the piece's .bvh or .poses.json file")
+        if (t["discretise"] == "library") != (t["library"] is not None):
+            raise c.fail(f"{where}.library", "give a library (a .poses.json file) exactly when discretise = \"library\"")
         out[name] = PieceSpec(name, t["source"], t["keyframes"], t["corpus"] or (t["source"],),
-                              t["smoothing"], t["attribution"])
+                              t["smoothing"], t["attribution"], t["discretise"], t["library"])
     return out
 
 

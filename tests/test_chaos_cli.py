@@ -12,7 +12,7 @@ import pytest
 from chaoperform.chaos.coverage import covering_skip
 from chaoperform.chaos.metrics import first_divergence
 from chaoperform.chaos.partition import displaced
-from chaoperform.chaos.record import load_record, source_indices
+from chaoperform import record as variation
 from chaoperform.chaos.systems import get_system
 from chaoperform.cli import main
 from chaoperform.motion.io import load_motion
@@ -26,9 +26,9 @@ def test_perturb_zero_reproduces_the_source_record_and_bvh(tmp_path, cmu_motion,
     out, bvh = tmp_path / "v.json", tmp_path / "v.bvh"
     assert main(["vary", SALSA, "--keyframes", "all", "--perturb", "0", "--out", str(out), "--bvh", str(bvh)]) == 0
     assert "2101 postures" in capsys.readouterr().out
-    record = load_record(out)
-    assert source_indices(record) == list(range(2101))
-    assert record["source"]["keyframe_frames"] == list(range(2101)) and record["parameters"]["perturbation"] == 0.0
+    record = variation.load(out)
+    assert record.source_indices() == list(range(2101))
+    assert record.source.keyframe_frames == list(range(2101)) and record.parameters.perturbation == 0.0
     played = load_motion(bvh)
     assert len(played) == 2101 and played.frame_time == pytest.approx(cmu_motion.frame_time)
     assert angle_between(played.rotations, cmu_motion.rotations).max() < 1e-6
@@ -38,16 +38,16 @@ def test_perturb_zero_reproduces_the_source_record_and_bvh(tmp_path, cmu_motion,
 def test_default_variation_of_key_postures(tmp_path, cmu_motion):
     out, bvh = tmp_path / "v.json", tmp_path / "v.bvh"
     assert main(["vary", SALSA, "--length", "100", "--out", str(out), "--bvh", str(bvh)]) == 0
-    record = load_record(out)
-    p = record["parameters"]
-    frames = record["source"]["keyframe_frames"]
+    record = variation.load(out)
+    p = record.parameters
+    frames = record.source.keyframe_frames
     n = len(frames)
-    assert record["source"]["keyframes"] == "auto" and 20 < n < 60
-    assert p["faithful_for"] == n / 4 and 0.85 < p["lyapunov"] < 0.95 and p["length"] == 100
-    assert p["skip"] == covering_skip(n, get_system("lorenz"))
-    assert p["x0_variation"] == displaced(np.array(p["x0"]), p["perturbation"]).tolist()
-    indices = source_indices(record)
-    assert p["faithful_achieved"] == first_divergence(indices) == record["resemblance"]["first_divergence"]
+    assert record.source.keyframes == "auto" and 20 < n < 60
+    assert p.faithful_for == n / 4 and 0.85 < p.lyapunov < 0.95 and p.length == 100
+    assert p.skip == covering_skip(n, get_system("lorenz"))
+    assert p.x0_variation == displaced(np.array(p.x0), p.perturbation).tolist()
+    indices = record.source_indices()
+    assert p.faithful_achieved == first_divergence(indices) == record.resemblance["first_divergence"]
     assert len(indices) == 100 and indices != list(range(n)) + indices[n:]
     played = load_motion(bvh)
     steps = round(float(np.median(np.diff(frames))))
@@ -61,17 +61,17 @@ def test_default_variation_of_key_postures(tmp_path, cmu_motion):
 def test_default_amount_on_a_long_piece_stops_at_double_precision(tmp_path, capsys):
     out = tmp_path / "v.json"
     assert main(["vary", SALSA, "--keyframes", "all", "--out", str(out)]) == 0  # N/4 = 525 > ~340 trackable
-    p = load_record(out)["parameters"]
-    assert p["faithful_for"] == 2101 / 4 and 250 < p["faithful_achieved"] < 420 and p["skip"] == 8
-    assert f"first divergence from the original {p['faithful_achieved']} (asked 525.25)" in capsys.readouterr().out
+    p = variation.load(out).parameters
+    assert p.faithful_for == 2101 / 4 and 250 < p.faithful_achieved < 420 and p.skip == 8
+    assert f"first divergence from the original {p.faithful_achieved} (asked 525.25)" in capsys.readouterr().out
 
 
 def test_keyframed_piece_uses_every_posture_by_default(tmp_path):
     out = tmp_path / "v.json"
     assert main(["vary", str(PORT_DE_BRAS), "--length", "48", "--out", str(out), "--bvh", str(tmp_path / "v.bvh")]) == 0
-    record = load_record(out)
-    assert record["source"]["keyframes"] == "all" and len(record["source"]["keyframe_frames"]) == 12
-    indices = source_indices(record)
+    record = variation.load(out)
+    assert record.source.keyframes == "all" and len(record.source.keyframe_frames) == 12
+    indices = record.source_indices()
     assert set(indices) <= set(range(12)) and indices[12:] != list(range(12)) * 3
     assert len(load_motion(tmp_path / "v.bvh")) == 48  # one source frame per posture
 
@@ -79,14 +79,14 @@ def test_keyframed_piece_uses_every_posture_by_default(tmp_path):
 def test_faithful_for_and_vector_perturbation(tmp_path):
     out = tmp_path / "v.json"
     assert main(["vary", SALSA, "--keyframes", "all", "--faithful-for", "120", "--out", str(out)]) == 0
-    record = load_record(out)
-    first = first_divergence(source_indices(record))
-    assert 120 / 1.2 <= first <= 120 * 1.2 and record["parameters"]["faithful_achieved"] == first
+    record = variation.load(out)
+    first = first_divergence(record.source_indices())
+    assert 120 / 1.2 <= first <= 120 * 1.2 and record.parameters.faithful_achieved == first
     assert main(["vary", SALSA, "--keyframes", "4", "--perturb", "0.5,-0.5,0.25", "--system", "rossler",
                  "--param", "c=5.7", "--skip", "20", "--out", str(out)]) == 0
-    p = load_record(out)["parameters"]
-    assert p["perturbation"] == [0.5, -0.5, 0.25] and p["x0_variation"] == [1.5, 0.5, 1.25]
-    assert p["system"] == "rossler" and p["skip"] == 20
+    p = variation.load(out).parameters
+    assert p.perturbation == [0.5, -0.5, 0.25] and p.x0_variation == [1.5, 0.5, 1.25]
+    assert p.system == "rossler" and p.skip == 20
 
 
 def test_analyze_table_and_json(tmp_path, capsys):

@@ -10,8 +10,8 @@ import pytest
 from hypothesis import HealthCheck, given, settings
 from hypothesis import strategies as st
 
-from chaoperform.chaos.record import (FORMAT, PARAMETERS, build_record, load_record, partition_from_record,
-                                      save_record, source_indices)
+from chaoperform import record as variation
+from chaoperform.record import FORMAT, PARAMETERS, CorpusFrame, Parameters, Posture, Record, Source
 from chaoperform.chaos.stream import VariationStream
 from chaoperform.errors import InputError
 
@@ -22,28 +22,48 @@ SOURCE = {"file": "piece.bvh", "keyframes": "4", "keyframe_frames": [0, 30, 60, 
 
 
 @pytest.fixture
-def record() -> dict:
-    return build_record(SOURCE, PARAMS, [0, 1, 2, 5, 3])
+def typed() -> Record:
+    return Record.of_variation(Source(**SOURCE), Parameters(**PARAMS), [0, 1, 2, 5, 3])
 
 
-def test_round_trip(tmp_path, record):
-    save_record(record, tmp_path / "v.json")
-    loaded = load_record(tmp_path / "v.json")
-    assert loaded == record and loaded["format"] == FORMAT and set(loaded["parameters"]) == set(PARAMETERS)
-    assert loaded["postures"][3] == {"source_index": 5, "cell": 5}
-    assert source_indices(loaded) == [0, 1, 2, 5, 3]
-    assert loaded["parameters"]["system_params"]["b"] == 8.0 / 3.0  # floats round-trip exactly
+@pytest.fixture
+def record(typed) -> dict:
+    return typed.to_json()
 
 
-def test_inserted_postures_are_valid(tmp_path, record):
-    record["postures"].insert(3, {"source_index": None, "inserted": True, "corpus": {"file": "c.bvh", "frame": 7},
-                                  "method": "path", "status": "pending"})
-    save_record(record, tmp_path / "v.json")
-    assert source_indices(load_record(tmp_path / "v.json")) == [0, 1, 2, None, 5, 3]
+def test_round_trip(tmp_path, typed):
+    variation.save(typed, tmp_path / "v.json")
+    loaded = variation.load(tmp_path / "v.json")
+    stored = json.loads((tmp_path / "v.json").read_text())
+    assert loaded == typed and stored["format"] == FORMAT and set(stored["parameters"]) == set(PARAMETERS)
+    assert stored["postures"][3] == {"source_index": 5, "cell": 5}
+    assert loaded.source_indices() == [0, 1, 2, 5, 3]
+    assert loaded.parameters.system_params["b"] == 8.0 / 3.0  # floats round-trip exactly
 
 
-def test_partition_from_record_recomputes_the_variation(record):
-    partition = partition_from_record(record)
+def test_inserted_postures_are_valid(tmp_path, typed):
+    typed.postures.insert(3, Posture(None, inserted=True, corpus=CorpusFrame("c.bvh", 7), method="path",
+                                     status="pending"))
+    typed.postures[4].status = "discarded"
+    variation.save(typed, tmp_path / "v.json")
+    loaded = variation.load(tmp_path / "v.json")
+    assert loaded.source_indices() == [0, 1, 2, None, 5, 3]
+    assert [p.source_index for p in loaded.playable_postures()] == [0, 1, 2, None, 3]
+    assert loaded.postures[3].origin == CorpusFrame("c.bvh", 7)
+
+
+def test_a_failed_save_keeps_the_earlier_file(tmp_path, typed, monkeypatch):
+    variation.save(typed, tmp_path / "v.json")
+    before = (tmp_path / "v.json").read_text()
+    typed.postures.pop()
+    monkeypatch.setattr(variation, "dumps", lambda record: (_ for _ in ()).throw(OSError(28, "No space left")))
+    with pytest.raises(InputError, match="v.json: --out: cannot write"):
+        variation.save(typed, tmp_path / "v.json")
+    assert (tmp_path / "v.json").read_text() == before and [p.name for p in tmp_path.iterdir()] == ["v.json"]
+
+
+def test_partition_from_record_recomputes_the_variation(typed):
+    partition = typed.partition()
     assert partition.n == 6
     assert np.array_equal(VariationStream(partition, 0.0).take(6), np.arange(6))
 
@@ -60,21 +80,24 @@ def test_partition_from_record_recomputes_the_variation(record):
     (lambda r: r["postures"][0].update(source_index=None), r"postures\[0\].inserted"),
     (lambda r: r["postures"][0].update(source_index=None, inserted=True, corpus={"file": "c"}),
      r"postures\[0\].corpus"),
+    (lambda r: r["postures"][1].update(status="maybe"), r"postures\[1\].status"),
+    (lambda r: r["parameters"].update(skip=-1), "parameters.skip"),
+    (lambda r: r.update(edits=[{"verb": "cut"}]), r"edits\[0\].args"),
 ])
 def test_validation_names_the_field(tmp_path, record, corrupt, field):
     bad = copy.deepcopy(record)
     corrupt(bad)
     (tmp_path / "bad.json").write_text(json.dumps(bad))
     with pytest.raises(InputError, match=field):
-        load_record(tmp_path / "bad.json")
+        variation.load(tmp_path / "bad.json")
 
 
 def test_unreadable_files(tmp_path):
     with pytest.raises(InputError, match="no such file"):
-        load_record(tmp_path / "missing.json")
+        variation.load(tmp_path / "missing.json")
     (tmp_path / "broken.json").write_text('{"format": ')
     with pytest.raises(InputError, match="line 1: not JSON"):
-        load_record(tmp_path / "broken.json")
+        variation.load(tmp_path / "broken.json")
 
 
 json_values = st.recursive(
@@ -97,6 +120,6 @@ def test_fuzzed_records_raise_only_input_errors(tmp_path, record, path, value):
     target[path[-1]] = value
     (tmp_path / "fuzz.json").write_text(json.dumps(bad))
     try:
-        load_record(tmp_path / "fuzz.json")
+        variation.load(tmp_path / "fuzz.json")
     except InputError:
         pass

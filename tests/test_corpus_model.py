@@ -16,7 +16,7 @@ from chaoperform.corpus.discretise import Cluster, Exact, Library
 from chaoperform.corpus.graph import count_graph
 from chaoperform.corpus.jointwise import JointModel, body_tree, fit_tables, modelled_joints
 from chaoperform.corpus.model import CorpusModel, build_model
-from chaoperform.corpus.options import open_model
+from chaoperform.corpus.service import open_model
 from chaoperform.corpus.posture import distance, features, find_pelvis, joint_weights, nearest
 from chaoperform.corpus.sources import Genre, load_corpus, match_skeleton, parse_genres
 from chaoperform.errors import InputError

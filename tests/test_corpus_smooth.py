@@ -8,11 +8,11 @@ from pathlib import Path
 import numpy as np
 import pytest
 
-from chaoperform.chaos.record import load_record, save_record, validate_record
+from chaoperform import record as variation
 from chaoperform.cli import main
 from chaoperform.corpus.discretise import Cluster
 from chaoperform.corpus.legality import joint_speed_check
-from chaoperform.corpus.options import open_model, period_of
+from chaoperform.corpus.service import open_model
 from chaoperform.corpus.render import render
 from chaoperform.corpus.smoother import Options, Smoother
 from chaoperform.corpus.sources import Genre, match_skeleton
@@ -38,22 +38,28 @@ def vary(source: Path, out: Path, *extra: str, shuffled: bool = True) -> dict:
     """A record of ``source``; ``shuffled``: its keyframes in a seeded random order, so that the calibrated
     corpus legality (which accepts most moves of a Lorenz variation of these takes) has jumps to bridge."""
     assert main(["vary", str(source), "--out", str(out), *extra]) == 0
-    record = load_record(out)
+    record = stored(out)
     if shuffled and "--perturb" not in extra and "--corpus" not in extra:
         order = np.random.default_rng(1).permutation(len(record["source"]["keyframe_frames"]))
         record["postures"] = [{"source_index": int(i), "cell": int(i)} for i in order]
-        save_record(record, out)
+        out.write_text(json.dumps(record))
     return record
+
+
+def stored(path: Path) -> dict:
+    """A record as stored on disk (JSON), once ``variation.load`` has validated it."""
+    variation.load(path)
+    return json.loads(Path(path).read_text())
 
 
 def smooth(record: Path, out: Path, corpus: list[Path], *extra: str) -> dict:
     assert main(["smooth", str(record), "--corpus", *map(str, corpus), "--out", str(out), *extra]) == 0
-    return load_record(out)
+    return stored(out)
 
 
 def check_smoothed(record: dict, corpus: list[Path]) -> None:
     """The 'done when': every transition legal or flagged with a reason; insertions from real corpus frames."""
-    validate_record(record, "smoothed")
+    variation.from_json(record, "smoothed")
     sm = record["smoothing"]
     seq = [p for p in record["postures"] if p["source_index"] is not None]
     assert len(sm["transitions"]) == len(seq) - 1
@@ -133,7 +139,7 @@ def test_style_mixing_of_martial_arts_and_dance(bandai_dir, work):
     for mix in (("1", "0"), ("0", "1"), ("0.5", "0.5")):
         assert main(["smooth", str(work / "dance.json"), "--corpus", *map(str, martial), "--corpus", f"dance={dance}",
                      "--mix", *mix, "--out", str(work / "mix.json")]) == 0
-        out = load_record(work / "mix.json")
+        out = stored(work / "mix.json")
         assert [(g["genre"], g["weight"]) for g in out["smoothing"]["corpus"]] == [("genre1", float(mix[0])),
                                                                                   ("dance", float(mix[1]))]
         outcomes[mix] = out["smoothing"]["metrics"]
@@ -141,7 +147,7 @@ def test_style_mixing_of_martial_arts_and_dance(bandai_dir, work):
     # every bridge walks only successions of the genres that weigh something
     source = load_motion(dance)
     genres = [Genre("genre1", list(map(str, martial))), Genre("dance", [str(dance)])]
-    model, _ = open_model(genres, source, Cluster(), period_of(record), keyframes=record["source"]["keyframe_frames"])
+    model, _ = open_model(genres, source, Cluster(), variation.Source(**record["source"]).period_s, keyframes=record["source"]["keyframe_frames"])
     seq = [p["source_index"] for p in record["postures"]]
     walked = 0
     for weights, genre in (([1.0, 0.0], 0), ([0.0, 1.0], 1)):
@@ -162,8 +168,8 @@ def test_same_seed_same_show_and_temperature_draws_among_paths(work):
                    "--seed", str(seed))["postures"] for i, seed in enumerate((5, 5))]
     assert runs[0] == runs[1]
     source = load_motion(CMU_LEAD)
-    record = load_record(work / "vt.json")
-    model, _ = open_model([Genre("salsa", [str(CMU_FOLLOW), str(CMU_LEAD)])], source, Cluster(), period_of(record))
+    record = stored(work / "vt.json")
+    model, _ = open_model([Genre("salsa", [str(CMU_FOLLOW), str(CMU_LEAD)])], source, Cluster(), variation.Source(**record["source"]).period_s)
     sm = Smoother(model, source, record["source"]["keyframe_frames"], Options(temperature=50.0, k=5, seed=1))
     n = len(sm.states)
     pair = next((i, j) for i in range(0, n, 3) for j in range(n - 1, 0, -3)
@@ -188,7 +194,7 @@ def test_unbridgeable_transitions_are_flagged_and_fall_back(work):
 def test_figure_speed_limits_make_transitions_abrupt(work):
     source = load_motion(CMU_LEAD)
     record = vary(CMU_LEAD, work / "vs.json", "--keyframes", "4")
-    model, _ = open_model([Genre("salsa", [str(CMU_FOLLOW), str(CMU_LEAD)])], source, Cluster(), period_of(record))
+    model, _ = open_model([Genre("salsa", [str(CMU_FOLLOW), str(CMU_LEAD)])], source, Cluster(), variation.Source(**record["source"]).period_s)
     frames = record["source"]["keyframe_frames"]
     slow = joint_speed_check(source.skeleton, {"lForeArm": 0.05})
     sm = Smoother(model, source, frames, speed_check=slow)
@@ -210,7 +216,7 @@ def test_edit_list_approve_discard_replace(work, capsys):
     assert main(["edit", str(work / "e.json"), "approve", str(ins[0])]) == 0
     assert main(["edit", str(work / "e.json"), "discard", str(ins[1]), "--bvh", str(work / "e.bvh")]) == 0
     assert main(["edit", str(work / "e.json"), "replace", str(ins[2]), str(CMU_FOLLOW), "840"]) == 0
-    edited = load_record(work / "e.json")
+    edited = stored(work / "e.json")
     statuses = [edited["postures"][i]["status"] for i in ins[:3]]
     assert statuses == ["approved", "discarded", "replaced"]
     replaced = edited["postures"][ins[2]]
@@ -218,8 +224,8 @@ def test_edit_list_approve_discard_replace(work, capsys):
     frame = load_motion(CMU_FOLLOW).rotations[840]
     names = load_motion(CMU_LEAD).skeleton.names
     assert angle_between(np.array([replaced["posture"]["rotations"][n] for n in names])[1:], frame[1:]).max() < 1e-5
-    assert len(render(load_motion(CMU_LEAD), edited)) == len(read_bvh(work / "e.bvh"))
-    assert len(read_bvh(work / "e.bvh")) < len(render(load_motion(CMU_LEAD), out))  # the discarded one is gone
+    assert len(render(load_motion(CMU_LEAD), variation.from_json(edited, "e.json"))) == len(read_bvh(work / "e.bvh"))
+    assert len(read_bvh(work / "e.bvh")) < len(render(load_motion(CMU_LEAD), variation.from_json(out, "e.json")))  # the discarded one is gone
     assert main(["edit", str(work / "e.json"), "approve", "0"]) == 2  # a source keyframe is not an insertion
     assert main(["edit", str(work / "e.json"), "replace", str(ins[3]), str(CMU_FOLLOW), "99999"]) == 2
     assert "out of range" in capsys.readouterr().err

@@ -9,7 +9,7 @@ from pathlib import Path
 
 import pytest
 
-from chaoperform.chaos.record import load_record
+from chaoperform import record as variation
 from chaoperform.cli import main
 from tests.conftest import REPO
 
@@ -31,10 +31,10 @@ def test_documented_edit_examples_run_as_written_in_order(tmp_path, monkeypatch,
     os.symlink(REPO / "data", tmp_path / "data")
     for argv in doc_commands("Editing the variation"):
         assert main(argv) == 0, argv
-    record = load_record("s.json")
-    verbs = [e["verb"] for e in record["edits"]]
+    record = variation.load("s.json")
+    verbs = [e.verb for e in record.edits]
     assert verbs == ["fix", "copy", "paste", "cut", "paste", "discard", "undo", "bridge", "approve"]
-    assert all(e["time"].endswith("+00:00") for e in record["edits"])
+    assert all(e.time.endswith("+00:00") for e in record.edits)
     assert Path("s2_graph.png").stat().st_size > 10_000
 
 
@@ -43,29 +43,29 @@ def test_each_verb_changes_the_record_and_undo_restores_it(tmp_path, monkeypatch
     os.symlink(REPO / "data", tmp_path / "data")
     assert main(["vary", "data/cmu_salsa/60_02_scaled.bvh", "--keyframes", "4", "--out", "v.json"]) == 0
     assert main(["smooth", "v.json", "--corpus", "data/cmu_salsa/", "--out", "s.json"]) == 0
-    original = [p["source_index"] for p in load_record("s.json")["postures"]]
+    original = [p.source_index for p in variation.load("s.json").postures]
 
     def edit(*args: str) -> list:
         assert main(["edit", "s.json", *args]) == 0
-        return load_record("s.json")["postures"]
+        return variation.load("s.json").postures
 
-    assert [p.get("status") for p in edit("discard", "3-4")[3:5]] == ["discarded", "discarded"]
+    assert [p.status for p in edit("discard", "3-4")[3:5]] == ["discarded", "discarded"]
     after_cut = edit("cut", "10-12")
-    assert [p["source_index"] for p in after_cut] == original[:10] + original[13:]
+    assert [p.source_index for p in after_cut] == original[:10] + original[13:]
     pasted = edit("paste", "0")
-    assert [p["source_index"] for p in pasted[:3]] == original[10:13]
-    assert [p["source_index"] for p in edit("undo")] == original[:10] + original[13:]
+    assert [p.source_index for p in pasted[:3]] == original[10:13]
+    assert [p.source_index for p in edit("undo")] == original[:10] + original[13:]
     fixed = edit("fix", "0-1")
-    assert fixed[0]["fixed"] and fixed[1]["fixed"]
+    assert fixed[0].fixed and fixed[1].fixed
     at = next(i for i in range(2, len(fixed) - 1) if main(["edit", "s.json", "bridge", str(i), "--out", "t.json"]) == 0)
     bridged = edit("bridge", str(at))
-    assert len(bridged) > len(fixed) and bridged[at + 1]["inserted"] and bridged[at + 1]["status"] == "pending"
-    assert load_record("s.json")["edits"][-1]["args"] == [str(at)]
+    assert len(bridged) > len(fixed) and bridged[at + 1].inserted and bridged[at + 1].status == "pending"
+    assert variation.load("s.json").edits[-1].args == [str(at)]
     # re-smoothing keeps the fixed phrase and drops discarded postures
     assert main(["smooth", "s.json", "--corpus", "data/cmu_salsa/", "--out", "again.json"]) == 0
-    again = load_record("again.json")["postures"]
-    assert again[0]["fixed"] and again[0]["source_index"] == fixed[0]["source_index"]
-    assert all(p.get("status") != "discarded" for p in again)
+    again = variation.load("again.json").postures
+    assert again[0].fixed and again[0].source_index == fixed[0].source_index
+    assert all(p.status != "discarded" for p in again)
     # preview/check stage still reads it
     assert main(["check", "marionette", "s.json", "--json"]) in (0, 1)
     capsys.readouterr()

@@ -22,18 +22,19 @@ from collections.abc import Callable
 
 from chaoperform.chaos.baselines import block_shuffle, random_shuffle
 from chaoperform.chaos.metrics import MetricTable, compare
-from chaoperform.chaos.record import load_record, source_indices
+from chaoperform import record as variation
 from chaoperform.corpus.metrics import smoothing_section
 from chaoperform.errors import InputError
+from chaoperform.record import Record
 
 
 Sequences = dict[str, list]  # label -> posture sequence (keyframe indices, None for inserted postures)
-Section = Callable[[dict, Sequences], MetricTable]
+Section = Callable[[Record, Sequences], MetricTable]
 
 
-def resemblance_section(record: dict, sequences: Sequences) -> MetricTable:
+def resemblance_section(record: Record, sequences: Sequences) -> MetricTable:
     """n-gram preservation, same position, preserved runs and coverage."""
-    return compare(sequences, len(record["source"]["keyframe_frames"]))
+    return compare(sequences, len(record.source.keyframe_frames))
 
 
 # Metric sections, in table order. Another part adds its own: SECTIONS.append(my_section).
@@ -47,22 +48,22 @@ def configure(parser: argparse.ArgumentParser) -> None:
     parser.add_argument("--json", action="store_true", help="print JSON instead of a table")
 
 
-def sequences_of(record: dict, block: int, seed: int) -> Sequences:
+def sequences_of(record: Record, block: int, seed: int) -> Sequences:
     """The variation and its two baselines, all of the variation's length."""
-    n = len(record["source"]["keyframe_frames"])
-    variation = source_indices(record)
+    n = len(record.source.keyframe_frames)
+    order = record.source_indices()
     return {
-        "variation": variation,
-        "random shuffle": random_shuffle(n, len(variation), seed).tolist(),
-        f"block shuffle ({block})": block_shuffle(n, len(variation), block, seed).tolist(),
+        "variation": order,
+        "random shuffle": random_shuffle(n, len(order), seed).tolist(),
+        f"block shuffle ({block})": block_shuffle(n, len(order), block, seed).tolist(),
     }
 
 
-def analyze(record: dict, block: int = 8, seed: int | None = None) -> MetricTable:
+def analyze(record: Record, block: int = 8, seed: int | None = None) -> MetricTable:
     """Every section's metrics for the record's variation and baselines."""
     if block < 1:
         raise InputError("--block", None, f"must be at least 1 keyframe, got {block}")
-    sequences = sequences_of(record, block, record["parameters"]["seed"] if seed is None else seed)
+    sequences = sequences_of(record, block, record.parameters.seed if seed is None else seed)
     table: MetricTable = {}
     for section in SECTIONS:
         table.update(section(record, sequences))
@@ -70,18 +71,18 @@ def analyze(record: dict, block: int = 8, seed: int | None = None) -> MetricTabl
 
 
 def run(args: argparse.Namespace) -> int:
-    record = load_record(args.record)
+    record = variation.load(args.record)
     table = analyze(record, args.block, args.seed)
+    keyframes = len(record.source.keyframe_frames)
     if args.json:
-        print(json.dumps({"record": args.record, "keyframes": len(record["source"]["keyframe_frames"]),
-                          "length": len(record["postures"]), "metrics": table}, indent=1))
+        print(json.dumps({"record": args.record, "keyframes": keyframes,
+                          "length": len(record.postures), "metrics": table}, indent=1))
         return 0
     from rich.console import Console
     from rich.table import Table
 
     labels = list(next(iter(table.values())))
-    out = Table(title=f"{args.record}: {len(record['postures'])} postures, "
-                      f"{len(record['source']['keyframe_frames'])} keyframes")
+    out = Table(title=f"{args.record}: {len(record.postures)} postures, {keyframes} keyframes")
     out.add_column("metric")
     for label in labels:
         out.add_column(label, justify="right")

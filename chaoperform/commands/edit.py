@@ -24,8 +24,14 @@ Examples:
 from __future__ import annotations
 
 import argparse
+from collections.abc import Callable
+from typing import TYPE_CHECKING
 
 from chaoperform.errors import InputError
+
+if TYPE_CHECKING:
+    from chaoperform.motion.motion import Motion
+    from chaoperform.record import Record
 
 NAME = "edit"
 HELP = "review inserted corpus postures and edit the variation (discard, cut/copy/paste, bridge, fix, undo)"
@@ -48,7 +54,7 @@ def _one(items: list[str], verb: str) -> int:
     return int(items[0])
 
 
-def _change(args: argparse.Namespace, record: dict, source_of):
+def _change(args: argparse.Namespace, record: Record, source_of: Callable[[], Motion]) -> Callable[[Record], str]:
     """The function that makes the requested edit (returns its message)."""
     from chaoperform.corpus import edits, phrases
 
@@ -85,23 +91,22 @@ def _change(args: argparse.Namespace, record: dict, source_of):
 
 
 def run(args: argparse.Namespace) -> int:
-    from chaoperform.chaos.record import load_record, save_record
+    from chaoperform import record as variation
     from chaoperform.corpus import edits, phrases
-    from chaoperform.corpus.options import resolve_source
     from chaoperform.corpus.render import render
     from chaoperform.motion.bvh import write_bvh
     from chaoperform.motion.io import load_motion
     from chaoperform.outputs import Outputs
 
     outputs = Outputs(("--out", None if args.action == "list" else args.out or args.record), ("--bvh", args.bvh))
-    record = load_record(args.record)
-    if "smoothing" not in record:
+    record = variation.load(args.record)
+    if record.smoothing is None:
         raise InputError(args.record, None, "not a smoothed record: run `chaoperform smooth` first")
     loaded = []
 
-    def source_of():
+    def source_of() -> Motion:
         if not loaded:
-            loaded.append(load_motion(resolve_source(record, args.record)))
+            loaded.append(load_motion(record.source.path(args.record)))
         return loaded[0]
 
     if args.action == "list":
@@ -113,7 +118,7 @@ def run(args: argparse.Namespace) -> int:
         print(phrases.logged(record, args.action, args.items, _change(args, record, source_of)))
     with outputs:
         if "--out" in outputs:
-            outputs.write("--out", lambda path: save_record(record, path))
+            outputs.write("--out", lambda path: variation.write(record, path))
         if args.bvh:
             played = render(source_of(), record)
             outputs.write("--bvh", lambda path: write_bvh(played, path))

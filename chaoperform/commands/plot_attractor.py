@@ -23,8 +23,7 @@ import numpy as np
 from chaoperform import bounds
 from chaoperform.chaos.integrate import Sampling
 from chaoperform.chaos.partition import AttractorPartition
-from chaoperform.commands.vary import (check_steps, configure_variation, derive_skip, keyframes_of, make_partition,
-                                       make_stream, shown)
+from chaoperform.commands.vary import chaos_spec, configure_variation, shown
 from chaoperform.errors import InputError
 from chaoperform.outputs import Outputs
 
@@ -43,27 +42,24 @@ def configure(parser: argparse.ArgumentParser) -> None:
 
 
 def _from_record(path: str) -> tuple[AttractorPartition, list[int], str]:
-    from chaoperform.chaos.record import load_record, partition_from_record, source_indices
+    from chaoperform import record as variation
 
-    record = load_record(path)
-    itinerary = [i for i in source_indices(record) if i is not None]
-    return partition_from_record(record), itinerary, _title(record["parameters"])
+    record = variation.load(path)
+    itinerary = [i for i in record.source_indices() if i is not None]
+    return record.partition(), itinerary, _title(record.parameters.system, record.parameters.perturbation)
 
 
 def _from_source(args: argparse.Namespace) -> tuple[AttractorPartition, list[int], str]:
-    from chaoperform.motion.io import load_motion
+    from chaoperform.pipeline import Pipeline, PipelineSpec
 
-    _, frames = keyframes_of(args.keyframes, args.input, load_motion(args.input))
-    derive_skip(args, len(frames))
-    length = len(frames) if args.length is None else args.length
-    check_steps(args, len(frames), length)
-    partition = make_partition(args, len(frames))
-    stream, p = make_stream(args, partition)
-    return partition, stream.take(length).tolist(), _title(p)
+    pipeline = Pipeline(PipelineSpec(args.input, args.keyframes, chaos_spec(args)))
+    length = pipeline.n if args.length is None else args.length
+    pipeline.check_steps(length)
+    return pipeline.partition, pipeline.stream().take(length).tolist(), _title(args.system, pipeline.perturbation)
 
 
-def _title(parameters: dict) -> str:
-    return f"{parameters['system']}, perturbation {shown(parameters['perturbation'])}"
+def _title(system: str, perturbation: float | list[float]) -> str:
+    return f"{system}, perturbation {shown(perturbation)}"
 
 
 def dense_trajectory(partition: AttractorPartition) -> np.ndarray:

@@ -43,18 +43,17 @@ def run(args: argparse.Namespace) -> int:
     matplotlib.use("Agg")
     import matplotlib.pyplot as plt
 
-    from chaoperform.chaos.record import load_record
+    from chaoperform import record as variation
     from chaoperform.corpus.metrics import smoother_from_record
-    from chaoperform.corpus.options import resolve_source
     from chaoperform.errors import InputError
     from chaoperform.motion.io import load_motion
 
     if not args.out.lower().endswith(".png"):
         raise InputError("--out", None, f"{args.out}: plot-graph writes a .png image")
-    record = load_record(args.record)
-    if "smoothing" not in record:
+    record = variation.load(args.record)
+    if record.smoothing is None:
         raise InputError(args.record, None, "not a smoothed record: run `chaoperform smooth` first")
-    make, _ = smoother_from_record(record, load_motion(resolve_source(record, args.record)))
+    make, _ = smoother_from_record(record, load_motion(record.source.path(args.record)))
     smoother = make()
     model, graph = smoother.model, smoother.graph
     xy = mds(model.centers, model.weights)
@@ -65,23 +64,22 @@ def run(args: argparse.Namespace) -> int:
     ax.scatter(*xy.T, s=8, color="0.6", zorder=2, label=f"corpus states ({len(xy)})")
     original = smoother.states
     ax.plot(*xy[original].T, color="tab:blue", lw=1.2, alpha=0.7, zorder=3, label="original")
-    played = [p for p in record["postures"] if p.get("status") != "discarded"]
-    states = [int(original[p["source_index"]]) if p.get("source_index") is not None else p.get("state")
-              for p in played]
+    played = record.playable_postures()
+    states = [int(original[p.source_index]) if p.source_index is not None else p.state for p in played]
     for n, (a, b) in enumerate(zip(states[:-1], states[1:])):
         if a is None or b is None:
             continue
-        bridged = played[n].get("inserted") or played[n + 1].get("inserted")
-        abrupt = "abrupt" in played[n + 1]
+        bridged = played[n].inserted or played[n + 1].inserted
+        abrupt = played[n + 1].abrupt is not None
         style = (dict(color="tab:red", lw=1.8, zorder=5) if bridged else
                  dict(color="tab:orange", lw=1.2, ls="--", zorder=4) if abrupt else dict(color="k", lw=0.8, zorder=4))
         ax.plot(*xy[[a, b]].T, **style)
-    bridge_states = [s for p, s in zip(played, states) if p.get("inserted") and s is not None]
+    bridge_states = [s for p, s in zip(played, states) if p.inserted and s is not None]
     if bridge_states:
         ax.scatter(*xy[bridge_states].T, s=30, color="tab:red", zorder=6, label="inserted (bridges)")
     ax.plot([], [], color="k", lw=0.8, label="variation")
     ax.plot([], [], color="tab:orange", ls="--", label="left abrupt")
-    m = record["smoothing"]["metrics"]
+    m = record.smoothing.metrics
     ax.set_title(f"{args.record}: corpus posture graph ({graph.graph.number_of_edges()} successions); "
                  f"legal {m['legal_before']:.2f} -> {m['legal_after']:.2f}, {m['insertions']} inserted", fontsize=9)
     ax.set_xlabel("MDS 1 (rad of D)")

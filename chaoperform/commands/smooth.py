@@ -21,34 +21,36 @@ from __future__ import annotations
 
 import argparse
 
-from chaoperform.corpus import options
+from chaoperform.corpus import cli as corpus_cli
 from chaoperform.outputs import Outputs
 
 
 def configure(parser: argparse.ArgumentParser) -> None:
     parser.add_argument("record", metavar="RECORD.json", help="a variation record written by `chaoperform vary`")
-    options.add_arguments(parser, required=True)
+    corpus_cli.add_arguments(parser, required=True)
     parser.add_argument("--seed", type=int, default=0, metavar="S", help="seed of the path draws (0)")
     parser.add_argument("--out", required=True, metavar="OUT.json", help="smoothed record to write")
     parser.add_argument("--bvh", metavar="OUT.bvh", help="also write the smoothed variation as BVH")
 
 
 def run(args: argparse.Namespace) -> int:
-    from chaoperform.chaos.record import load_record, save_record
+    from chaoperform import record as variation
     from chaoperform.corpus.render import render
+    from chaoperform.corpus.service import smooth
     from chaoperform.motion.bvh import write_bvh
     from chaoperform.motion.io import load_motion
 
     outputs = Outputs(("--out", args.out), ("--bvh", args.bvh))
-    record = load_record(args.record)
-    source = load_motion(options.resolve_source(record, args.record))
-    smoothed = options.smooth_from_args(record, source, args)
+    record = variation.load(args.record)
+    source = load_motion(record.source.path(args.record))
+    smoothed = smooth(record, source, corpus_cli.spec_from_args(args))
+    corpus_cli.report(smoothed.smoothing)
     with outputs:
-        outputs.write("--out", lambda path: save_record(smoothed, path))
+        outputs.write("--out", lambda path: variation.write(smoothed, path))
         if args.bvh:
             played = render(source, smoothed)
             outputs.write("--bvh", lambda path: write_bvh(played, path))
-    m = smoothed["smoothing"]["metrics"]
-    print(f"{args.out}: {len(smoothed['postures'])} postures ({m['insertions']} inserted, {m['flagged']} transitions "
+    m = smoothed.smoothing.metrics
+    print(f"{args.out}: {len(smoothed.postures)} postures ({m['insertions']} inserted, {m['flagged']} transitions "
           f"flagged); legal {m['legal_before']:.3f} -> {m['legal_after']:.3f}" + (f"; BVH {args.bvh}" if args.bvh else ""))
     return 0

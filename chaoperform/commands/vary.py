@@ -28,22 +28,22 @@ from __future__ import annotations
 import argparse
 from collections.abc import Callable, Iterator
 from contextlib import contextmanager
+from typing import TYPE_CHECKING
 
 import numpy as np
 
 from chaoperform import bounds
-from chaoperform.chaos.coverage import covering_skip
-from chaoperform.chaos.integrate import Sampling
-from chaoperform.chaos.lyapunov import faithful_for, largest_lyapunov
+from chaoperform import record as variation
 from chaoperform.chaos.metrics import kept_of_original
-from chaoperform.chaos.partition import AttractorPartition, displaced
-from chaoperform.chaos.record import build_record, save_record, source_indices
-from chaoperform.chaos.stream import VariationStream
-from chaoperform.chaos.systems import get_system, system_names
-from chaoperform.corpus import options as corpus_options
+from chaoperform.chaos.systems import system_names
+from chaoperform.corpus import cli as corpus_cli
 from chaoperform.errors import InputError
 from chaoperform.motion.motion import Motion
 from chaoperform.outputs import Outputs
+from chaoperform.record import Record
+
+if TYPE_CHECKING:
+    from chaoperform.pipeline import ChaosSpec, PipelineSpec
 
 
 PROGRESS_FROM = 20_000  # postures; shorter variations finish before a bar would help
@@ -78,7 +78,7 @@ def configure(parser: argparse.ArgumentParser) -> None:
     parser.add_argument("--seed", type=bounds.SEED.option, default=0, metavar="S", help="seed for baselines and later stages (0)")
     parser.add_argument("--out", required=True, metavar="OUT.json", help="variation record to write")
     parser.add_argument("--bvh", metavar="OUT.bvh", help="also write the variation as a BVH at the source frame rate")
-    corpus_options.add_arguments(parser)
+    corpus_cli.add_arguments(parser)
 
 
 def parse_perturbation(text: str) -> float | list[float]:
@@ -103,55 +103,20 @@ def _params(pairs: list[str]) -> dict[str, float]:
     return out
 
 
-def keyframes_of(spec: str | None, source: str, motion: Motion) -> tuple[str, np.ndarray]:
-    """The keyframe spec (default: all for a .poses.json piece, auto for capture) and the frames it picks."""
-    from chaoperform.motion.keyframes import select_keyframes
+def chaos_spec(args: argparse.Namespace) -> ChaosSpec:
+    """The chaos part of the pipeline the options describe (shared with plot-attractor)."""
+    from chaoperform.pipeline import ChaosSpec
 
-    spec = spec or ("all" if source.lower().endswith(".poses.json") else "auto")
-    return spec, select_keyframes(motion, spec)
-
-
-def check_steps(args: argparse.Namespace, keyframes: int, length: int) -> None:
-    """Refuse options that would integrate more than bounds.MAX_RK4_STEPS (a run of hours)."""
-    total = args.transient + (keyframes + length) * (args.skip + 1)
-    if total > bounds.MAX_RK4_STEPS:
-        raise InputError("--length", None, f"{length} postures of {keyframes} keyframes at --skip {args.skip} and "
-                         f"--transient {args.transient} need {total:.3g} RK4 steps; at most "
-                         f"{bounds.MAX_RK4_STEPS:.3g} (lower --length, --skip or --transient)")
+    perturbation = None if args.perturb is None else parse_perturbation(args.perturb)
+    return ChaosSpec(args.system, _params(args.param), args.step, args.transient, args.skip, perturbation,
+                     args.faithful_for, tolerance=0.2)
 
 
-def derive_skip(args: argparse.Namespace, n: int) -> None:
-    """Fill in ``args.skip`` when not given: the covering rule for ``n`` keyframes (chaoperform.chaos.coverage)."""
-    args.skip_derived = args.skip is None
-    if args.skip_derived:
-        args.skip = covering_skip(n, get_system(args.system), _params(args.param), args.step, args.transient)
+def pipeline_spec(args: argparse.Namespace) -> PipelineSpec:
+    """The pipeline `vary` runs: its source, keyframes, chaos and (with --corpus) smoothing."""
+    from chaoperform.pipeline import PipelineSpec
 
-
-def make_partition(args: argparse.Namespace, n: int) -> AttractorPartition:
-    """The partition of ``n`` keyframes on the attractor the options name (``derive_skip`` first)."""
-    sampling = Sampling(get_system(args.system), _params(args.param), args.step, args.transient, args.skip)
-    return AttractorPartition(n, sampling)
-
-
-def make_stream(args: argparse.Namespace, partition: AttractorPartition) -> tuple[VariationStream, dict]:
-    """The variation stream the options ask for, and the record's parameters describing it."""
-    if args.perturb is not None:
-        perturbation, k = parse_perturbation(args.perturb), None
-    else:
-        explicit = args.faithful_for is not None
-        k = args.faithful_for if explicit else max(1.0, partition.n / 4)
-        perturbation = faithful_for(partition, k, tolerance=0.2 if explicit else None).perturbation
-    start = displaced(partition.x0, perturbation)
-    parameters = {
-        **partition.sampling.to_json(),
-        "system": args.system,
-        "x0": partition.x0.tolist(),
-        "perturbation": perturbation,
-        "x0_variation": start.tolist(),
-        "faithful_for": k,
-        "lyapunov": largest_lyapunov(partition.sampling),
-    }
-    return VariationStream(partition, perturbation), parameters
+    return PipelineSpec(args.source, args.keyframes, chaos_spec(args), corpus_cli.spec_from_args(args), args.seed)
 
 
 def shown(perturbation: float | list[float]) -> str:
@@ -178,48 +143,47 @@ def progress_bar(total: int, label: str) -> Iterator[Callable[[int], None] | Non
         yield lambda done: bar.update(task, completed=done)
 
 
-def render(motion: Motion, record: dict) -> Motion:
+def render(motion: Motion, record: Record) -> Motion:
     """The variation as motion at the source frame rate: keyframes in variation order, slerped between.
 
     Each transition lasts the source's median keyframe spacing (one frame with --keyframes all).
     """
     from chaoperform.motion.motion import interpolate
 
-    frames = np.asarray(record["source"]["keyframe_frames"])
+    frames = np.asarray(record.source.keyframe_frames)
     steps = max(1, int(round(float(np.median(np.diff(frames))))))
-    return interpolate(motion, frames[np.asarray(source_indices(record))], steps)
+    return interpolate(motion, frames[np.asarray(record.source_indices())], steps)
 
 
 def run(args: argparse.Namespace) -> int:
     from chaoperform.corpus.render import render as corpus_render
+    from chaoperform.corpus.smoothing import smooth_record
     from chaoperform.motion.bvh import write_bvh
-    from chaoperform.motion.io import load_motion
+    from chaoperform.pipeline import Pipeline
 
     outputs = Outputs(("--out", args.out), ("--bvh", args.bvh))
-    motion = load_motion(args.source)
-    spec, frames = keyframes_of(args.keyframes, args.source, motion)
-    length = len(frames) if args.length is None else args.length
-    derive_skip(args, len(frames))
-    check_steps(args, len(frames), length)
-    partition = make_partition(args, len(frames))
-    stream, parameters = make_stream(args, partition)
+    pipeline = Pipeline(pipeline_spec(args))
+    length = pipeline.n if args.length is None else args.length
+    pipeline.check_steps(length)
     with progress_bar(length, "varying") as progress:
-        indices = stream.take(length, progress)
-    source = {"file": args.source, "keyframes": spec, "keyframe_frames": frames.tolist(),
-              "frame_time": motion.frame_time}
-    kept = kept_of_original(indices, len(frames))
-    parameters.update(length=length, seed=args.seed, faithful_achieved=kept["first_divergence"])
-    record = build_record(source, parameters, indices, kept)
-    record = corpus_options.smooth_from_args(record, motion, args)
+        indices = pipeline.stream().take(length, progress)
+    kept = kept_of_original(indices, pipeline.n)
+    parameters = pipeline.parameters(length, faithful_achieved=kept["first_divergence"])
+    record = Record.of_variation(pipeline.source, parameters, indices, kept)
+    motion = pipeline.motion
+    if pipeline.smoothing is not None:
+        smoother, settings = pipeline.smoothing
+        record = smooth_record(record, smoother, motion.skeleton, motion.positions is not None, settings)
+        corpus_cli.report(record.smoothing)
     with outputs:
-        outputs.write("--out", lambda path: save_record(record, path))
+        outputs.write("--out", lambda path: variation.write(record, path))
         if args.bvh:
-            played = corpus_render(motion, record) if "smoothing" in record else render(motion, record)
+            played = corpus_render(motion, record) if record.smoothing is not None else render(motion, record)
             outputs.write("--bvh", lambda path: write_bvh(played, path))
-    asked = f" (asked {parameters['faithful_for']:g})" if parameters["faithful_for"] is not None else ""
-    print(f"{args.out}: {length} postures from {len(frames)} keyframes, {args.system} "
-          f"(λ = {parameters['lyapunov']:.3f}), skip {args.skip}{' (derived)' if args.skip_derived else ''}, "
-          f"perturbation {shown(parameters['perturbation'])}; first divergence from the original "
+    asked = f" (asked {parameters.faithful_for:g})" if parameters.faithful_for is not None else ""
+    print(f"{args.out}: {length} postures from {pipeline.n} keyframes, {args.system} "
+          f"(λ = {parameters.lyapunov:.3f}), skip {pipeline.skip}{' (derived)' if pipeline.skip_derived else ''}, "
+          f"perturbation {shown(parameters.perturbation)}; first divergence from the original "
           f"{kept['first_divergence']}{asked}, same position {kept['same_position']:.3f}, 2-gram {kept['2-gram']:.3f}, "
           f"longest run {kept['longest_run']}" + (f"; BVH {args.bvh}" if args.bvh else ""))
     return 0

@@ -35,7 +35,7 @@ from scipy.spatial import cKDTree
 from scipy.sparse.csgraph import shortest_path
 
 from chaoperform.corpus.graph import successions
-from chaoperform.corpus.options import DEFAULT_JOINT_THRESHOLD_DEG
+from chaoperform.corpus.choices import DEFAULT_JOINT_THRESHOLD_DEG
 from chaoperform.corpus.posture import find_pelvis
 from chaoperform.motion.skeleton import Skeleton
 

@@ -9,7 +9,15 @@ from the cache), so the table shows how much the chaotic variation already reads
 
 from __future__ import annotations
 
-from typing import Any
+from collections.abc import Callable
+from dataclasses import replace
+from typing import TYPE_CHECKING, Any
+
+from chaoperform.record import Posture, Record
+
+if TYPE_CHECKING:
+    from chaoperform.corpus.smoother import Smoother
+    from chaoperform.motion.motion import Motion
 
 ROWS = (
     ("corpus-legal before", "legal_before"),
@@ -24,52 +32,42 @@ ROWS = (
 )
 
 
-def smoother_from_record(record: dict, source=None):
-    """The Smoother a smoothed record was made with (its corpus model from the cache, else rebuilt), and
-    its source Motion (``source``, else loaded from the record's source file)."""
-    from chaoperform.corpus.discretise import Cluster, Exact, Library
-    from chaoperform.corpus.options import open_model
-    from chaoperform.corpus.smoother import Options, Smoother
-    from chaoperform.corpus.sources import Genre
+def smoother_from_record(record: Record, source: Motion | None = None) -> tuple[Callable[[], Smoother], Motion]:
+    """A maker of the Smoother a smoothed record was made with (its corpus model from the cache, else rebuilt),
+    and its source Motion (``source``, else loaded from the record's source file)."""
+    from chaoperform.corpus.service import SmoothingSpec, open_smoother
+    from chaoperform.corpus.smoother import Smoother
     from chaoperform.motion.io import load_motion
 
-    sm = record["smoothing"]
-    d = sm["discretisation"]
-    if d["kind"] == "exact":
-        discretiser = Exact()
-    elif d["kind"] == "library":
-        discretiser = Library(d["library"])
-    else:
-        discretiser = Cluster(None if d.get("auto") else d["threshold_deg"], d["k"])
-    source = source or load_motion(record["source"]["file"])
-    genres = [Genre(g["genre"], g["files"], g["weight"]) for g in sm["corpus"]]
-    model, _ = open_model(genres, source, discretiser, sm["step_s"], sm["joint_threshold_deg"], sm["joint_map"],
-                          keyframes=record["source"]["keyframe_frames"])
-    options = Options(sm["method"], sm["weights"], sm["temperature"], sm["k_paths"], sm["max_bridge"], sm["seed"],
-                      sm["fallback"], sm["match_limit_deg"])
-    return lambda: Smoother(model, source, record["source"]["keyframe_frames"], options), source
+    assert record.smoothing is not None, "a smoothed record"
+    settings = record.smoothing.settings
+    source = source or load_motion(record.source.file)
+    spec = SmoothingSpec.of_record(settings)
+    smoother, _ = open_smoother(spec, source, record.source.keyframe_frames, settings.step_s)
+    return lambda: Smoother(smoother.model, source, list(record.source.keyframe_frames), spec.options()), source
 
 
-def baseline_metrics(record: dict, sequence: list[int], make_smoother, source) -> dict[str, Any]:
+def baseline_metrics(record: Record, sequence: list[int], make_smoother: Callable[[], Smoother],
+                     source: Motion) -> dict[str, Any]:
     from chaoperform.corpus.smoothing import smooth_record
 
-    plain = {key: value for key, value in record.items() if key != "smoothing"}
-    plain["postures"] = [{"source_index": int(i), "cell": int(i)} for i in sequence]
-    settings = {key: value for key, value in record["smoothing"].items() if key not in ("transitions", "metrics")}
-    smoothed = smooth_record(plain, make_smoother(), source.skeleton, source.positions is not None, settings)
-    return smoothed["smoothing"]["metrics"]
+    assert record.smoothing is not None, "a smoothed record"
+    plain = replace(record, postures=[Posture(int(i), int(i)) for i in sequence], smoothing=None)
+    smoothed = smooth_record(plain, make_smoother(), source.skeleton, source.positions is not None,
+                             record.smoothing.settings)
+    return smoothed.smoothing.metrics
 
 
-def smoothing_section(record: dict, sequences: dict[str, list]) -> dict[str, dict[str, float]]:
+def smoothing_section(record: Record, sequences: dict[str, list]) -> dict[str, dict[str, float]]:
     """analyze's smoothing rows (none for an unsmoothed record)."""
-    if "smoothing" not in record:
+    if record.smoothing is None:
         return {}
-    n = sum(p.get("source_index") is not None for p in record["postures"])
+    n = sum(p.is_keyframe for p in record.postures)
     per_label: dict[str, dict] = {}
     make_smoother = source = None
     for label, sequence in sequences.items():
         if label == "variation":
-            per_label[label] = record["smoothing"]["metrics"]
+            per_label[label] = record.smoothing.metrics
             continue
         if make_smoother is None:
             make_smoother, source = smoother_from_record(record)

@@ -14,7 +14,7 @@ from chaoperform.corpus.discretise import Discretiser
 from chaoperform.corpus.discretise.cluster import AUTO_CONNECTED
 from chaoperform.corpus.graph import PostureGraph, count_graph, successions
 from chaoperform.corpus.jointwise import JointModel, JointTables, fit_tables
-from chaoperform.corpus.options import DEFAULT_JOINT_THRESHOLD_DEG
+from chaoperform.corpus.choices import DEFAULT_JOINT_THRESHOLD_DEG
 from chaoperform.corpus.posture import features, joint_weights, nearest
 from chaoperform.corpus.sources import Corpus, frames_of
 from chaoperform.errors import InputError

@@ -13,8 +13,9 @@ import numpy as np
 from chaoperform.errors import InputError
 from chaoperform.motion.motion import Motion
 from chaoperform.motion.quaternion import hemisphere_align, slerp
+from chaoperform.record import Posture, Record
 
-Resolver = Callable[[dict, str], "tuple[np.ndarray, np.ndarray]"]
+Resolver = Callable[[Posture, str], "tuple[np.ndarray, np.ndarray]"]
 
 
 @dataclass
@@ -28,15 +29,10 @@ class Played:
     inserted: np.ndarray
 
 
-def playable(record: dict) -> list[dict]:
-    """The posture entries a performance plays, in order (discarded ones dropped)."""
-    return [p for p in record["postures"] if p.get("status") != "discarded"]
-
-
-def posture_arrays(entry: dict, source: Motion, where: str) -> tuple[np.ndarray, np.ndarray]:
+def posture_arrays(entry: Posture, source: Motion, where: str) -> tuple[np.ndarray, np.ndarray]:
     """Local rotations (J, 4) and translations (J, 3) of an inserted entry's stored posture."""
     skel = source.skeleton
-    posture = entry.get("posture")
+    posture = entry.posture
     if not isinstance(posture, dict) or not isinstance(posture.get("rotations"), dict):
         raise InputError(where, "posture", "an inserted posture needs its stored posture (re-run smooth or edit replace)")
     missing = [n for n in skel.names if n not in posture["rotations"]]
@@ -50,23 +46,23 @@ def posture_arrays(entry: dict, source: Motion, where: str) -> tuple[np.ndarray,
     return rot, trans
 
 
-def played(source: Motion, record: dict, resolve: Resolver | None = None) -> Played:
+def played(source: Motion, record: Record, resolve: Resolver | None = None) -> Played:
     """The played postures of ``record`` on ``source``'s skeleton. ``resolve(entry, where)`` gives an
     inserted entry without a stored posture (default: an error naming the entry)."""
-    frames = np.asarray(record["source"]["keyframe_frames"])
+    frames = np.asarray(record.source.keyframe_frames)
     all_trans = source.local_translations()
     rots, trans, beats, inserted = [], [], [], []
-    for n, entry in enumerate(playable(record)):
+    for n, entry in enumerate(record.playable_postures()):
         where = f"postures[{n}]"
-        if entry.get("source_index") is not None:
-            f = frames[entry["source_index"]]
+        if entry.source_index is not None:
+            f = frames[entry.source_index]
             r, t = source.rotations[f], all_trans[f]
-        elif "posture" in entry or resolve is None:
+        elif entry.posture is not None or resolve is None:
             r, t = posture_arrays(entry, source, where)
         else:
             r, t = resolve(entry, where)
         beat = 1.0
-        if entry.get("abrupt", {}).get("fallback") == "hold" and rots:
+        if entry.holds and rots:
             rots.append(rots[-1])
             trans.append(trans[-1])
             inserted.append(inserted[-1])
@@ -75,13 +71,13 @@ def played(source: Motion, record: dict, resolve: Resolver | None = None) -> Pla
         rots.append(r)
         trans.append(t)
         beats.append(beat)
-        inserted.append(entry.get("source_index") is None)
+        inserted.append(not entry.is_keyframe)
     return Played(hemisphere_align(np.array(rots)), np.array(trans), np.array(beats), np.array(inserted))
 
 
-def render(source: Motion, record: dict) -> Motion:
+def render(source: Motion, record: Record) -> Motion:
     """The played sequence at the source frame rate, one beat = one median keyframe spacing."""
-    frames = np.asarray(record["source"]["keyframe_frames"])
+    frames = np.asarray(record.source.keyframe_frames)
     steps = max(1, int(round(float(np.median(np.diff(frames))))))
     keys = played(source, record)
     times = np.concatenate([[0.0], np.cumsum(keys.beats[1:])])

@@ -32,7 +32,7 @@ import numpy as np
 from chaoperform.corpus.jointwise import ANGLE_TOLERANCE, START, JointBridge
 from chaoperform.corpus.legality import SpeedCheck
 from chaoperform.corpus.model import CorpusModel
-from chaoperform.corpus.options import FALLBACKS, METHODS, WEIGHTS
+from chaoperform.corpus.choices import FALLBACKS, METHODS, WEIGHTS
 from chaoperform.corpus.placement import Placement
 from chaoperform.corpus.posture import distance, features, nearest
 from chaoperform.errors import InputError

@@ -15,14 +15,18 @@ per original transition and the metrics (the original piece's own legality among
 
 from __future__ import annotations
 
+from dataclasses import replace
+
 import numpy as np
 
 from chaoperform.corpus.smoother import BridgePosture, Smoother
 from chaoperform.errors import InputError
 from chaoperform.motion.skeleton import Skeleton
+from chaoperform.record import Abrupt, CorpusFrame, Posture, Record, Smoothing, SmoothingSettings, Transition
 
 
-def posture_json(skeleton: Skeleton, rot: np.ndarray, trans: np.ndarray, with_translations: bool) -> dict:
+def placed_posture(skeleton: Skeleton, rot: np.ndarray, trans: np.ndarray, with_translations: bool) -> dict:
+    """A placed posture as a record stores it: root position, rotations (and translations) by joint name."""
     root = skeleton.roots[0]
     out = {"root": [round(float(v), 9) for v in trans[root]],
            "rotations": {n: [round(float(v), 12) for v in rot[j]] for j, n in enumerate(skeleton.names)}}
@@ -31,66 +35,57 @@ def posture_json(skeleton: Skeleton, rot: np.ndarray, trans: np.ndarray, with_tr
     return out
 
 
-def inserted_entry(bp: BridgePosture, transition: int | None, skeleton: Skeleton, with_translations: bool) -> dict:
-    entry = {"source_index": None, "inserted": True, "corpus": {"file": bp.file, "frame": bp.frame},
-             "method": bp.method, "status": "pending", "transition": transition, "state": bp.state}
-    if transition is None:
-        del entry["transition"]
-    if bp.joints is not None:
-        del entry["corpus"]
-        entry["nearest"] = {"file": bp.file, "frame": bp.frame, "distance_deg": round(bp.distance_deg, 3)}
-        entry["synthesised"] = any(j.get("synthesised", False) for j in bp.joints.values())
-        entry["joints"] = bp.joints
-    entry["posture"] = posture_json(skeleton, bp.rotations, bp.translations, with_translations)
-    return entry
+def inserted_posture(bp: BridgePosture, transition: int | None, skeleton: Skeleton, with_translations: bool) -> Posture:
+    """The record posture of one bridge posture (joint-wise ones name their per-joint sources)."""
+    placed = placed_posture(skeleton, bp.rotations, bp.translations, with_translations)
+    if bp.joints is None:
+        return Posture(None, inserted=True, corpus=CorpusFrame(bp.file, bp.frame), method=bp.method, status="pending",
+                       transition=transition, state=bp.state, posture=placed)
+    return Posture(None, inserted=True, method=bp.method, status="pending", transition=transition, state=bp.state,
+                   nearest={"file": bp.file, "frame": bp.frame, "distance_deg": round(bp.distance_deg, 3)},
+                   synthesised=any(j.get("synthesised", False) for j in bp.joints.values()), joints=bp.joints,
+                   posture=placed)
 
 
-def smooth_record(record: dict, smoother: Smoother, skeleton: Skeleton, with_translations: bool, settings: dict) -> dict:
-    """A new record: ``record``'s postures with bridges inserted, and a "smoothing" block.
+def smooth_record(record: Record, smoother: Smoother, skeleton: Skeleton, with_translations: bool,
+                  settings: SmoothingSettings) -> Record:
+    """A new record: ``record``'s postures with bridges inserted, and a smoothing block.
 
     An edited record is smoothed again: its discarded postures and unfixed insertions are dropped, fixed
     postures (see phrases.py) kept as they are, and only transitions between two keyframes that are not
     both fixed are judged and bridged."""
-    kept = [p for p in record["postures"] if p.get("status") != "discarded" and (not p.get("inserted") or p.get("fixed"))]
+    kept = [p for p in record.postures if p.played and (not p.inserted or p.fixed)]
     if not kept:
         raise InputError("record", "postures", "nothing left to smooth: every posture is discarded")
     out = [_settled(kept[0])]
-    transitions = []
+    transitions: list[Transition] = []
     for x, y in zip(kept[:-1], kept[1:]):
-        a, b = x.get("source_index"), y.get("source_index")
-        if a is None or b is None or (x.get("fixed") and y.get("fixed")):
-            out.append(_settled(y) if not y.get("fixed") else dict(y))
+        a, b = x.source_index, y.source_index
+        if a is None or b is None or (x.fixed and y.fixed):
+            out.append(_settled(y))
             continue
-        tr = smoother.transition(int(a), int(b))
-        out += [inserted_entry(bp, len(transitions), skeleton, with_translations) for bp in tr.postures]
+        tr = smoother.transition(a, b)
+        out += [inserted_posture(bp, len(transitions), skeleton, with_translations) for bp in tr.postures]
         arriving = _settled(y)
         if tr.unresolved is not None:
-            arriving["abrupt"] = {"reason": tr.unresolved, "fallback": tr.fallback}
+            arriving.abrupt = Abrupt(tr.unresolved, tr.fallback)
         out.append(arriving)
-        transitions.append({
-            "from": int(a), "to": int(b), "legal": tr.legal, "reason": tr.reason, "inserted": len(tr.postures),
-            "resolved": tr.unresolved is None, "unresolved": tr.unresolved, "fallback": tr.fallback,
-            "cost": tr.cost, "log_likelihood": tr.log_likelihood,
-        })
-    smoothed = {**record, "postures": out}
-    smoothed["smoothing"] = {**settings, "transitions": transitions,
-                             "metrics": metrics(smoothed, smoother, transitions)}
+        transitions.append(Transition(a, b, tr.legal, tr.reason, len(tr.postures), tr.unresolved is None,
+                                      tr.unresolved, tr.fallback, tr.cost, tr.log_likelihood))
+    smoothed = replace(record, postures=out, smoothing=None)
+    smoothed.smoothing = Smoothing(settings, transitions, metrics(smoothed, smoother, transitions))
     return smoothed
 
 
-def _settled(entry: dict) -> dict:
-    """A copy of a posture entry without the marks of an earlier smoothing (fixed entries keep theirs)."""
-    out = dict(entry)
-    if not out.get("fixed"):
-        out.pop("abrupt", None)
-    return out
+def _settled(entry: Posture) -> Posture:
+    """A copy of a posture without the marks of an earlier smoothing (fixed postures keep theirs)."""
+    return replace(entry) if entry.fixed else replace(entry, abrupt=None)
 
 
-def state_sequence(record: dict, smoother: Smoother) -> list[int]:
+def state_sequence(record: Record, smoother: Smoother) -> list[int]:
     """Corpus state of every playable posture (source keyframes by nearest state, insertions by their own)."""
-    played = [p for p in record["postures"] if p.get("status") != "discarded"]
-    return [int(smoother.states[p["source_index"]]) if p.get("source_index") is not None else int(p["state"])
-            for p in played if p.get("source_index") is not None or "state" in p]
+    return [int(smoother.states[p.source_index]) if p.source_index is not None else int(p.state)
+            for p in record.playable_postures() if p.source_index is not None or p.state is not None]
 
 
 def mean_nll(states: list[int], smoother: Smoother) -> float | None:
@@ -98,20 +93,20 @@ def mean_nll(states: list[int], smoother: Smoother) -> float | None:
     return float(np.mean([smoother.graph.nll(a, b) for a, b in moves])) if moves else None
 
 
-def metrics(record: dict, smoother: Smoother, transitions: list[dict]) -> dict:
+def metrics(record: Record, smoother: Smoother, transitions: list[Transition]) -> dict[str, float | int | None]:
     """Legality before/after, insertions, mean -log-likelihood per transition vs the corpus's own."""
     n = len(transitions)
-    lengths = [t["inserted"] for t in transitions if t["inserted"]]
-    before = [int(smoother.states[t["from"]]) for t in transitions]
-    before += [int(smoother.states[transitions[-1]["to"]])] if transitions else []
-    keys = len(record["source"]["keyframe_frames"])
+    lengths = [t.inserted for t in transitions if t.inserted]
+    before = [int(smoother.states[t.start]) for t in transitions]
+    before += [int(smoother.states[transitions[-1].to])] if transitions else []
+    keys = len(record.source.keyframe_frames)
     own = [smoother.judge(k, k + 1) is None for k in range(keys - 1)]
     return {
         "transitions": n,
         "original_legal": sum(own) / len(own) if own else 1.0,
-        "legal_before": sum(t["legal"] for t in transitions) / n if n else 1.0,
-        "legal_after": sum(t["resolved"] for t in transitions) / n if n else 1.0,
-        "flagged": sum(not t["resolved"] for t in transitions),
+        "legal_before": sum(t.legal for t in transitions) / n if n else 1.0,
+        "legal_after": sum(t.resolved for t in transitions) / n if n else 1.0,
+        "flagged": sum(not t.resolved for t in transitions),
         "bridges": len(lengths),
         "insertions": int(sum(lengths)),
         "mean_bridge_length": float(np.mean(lengths)) if lengths else 0.0,

@@ -16,7 +16,7 @@ from pathlib import Path
 
 import numpy as np
 
-from chaoperform.chaos.record import load_record
+from chaoperform import record as variation
 from chaoperform.corpus.render import played
 from chaoperform.errors import InputError
 from chaoperform.figure.retarget import Retargeter
@@ -63,43 +63,37 @@ def _source(path: Path, figure, spec: str) -> Keyframes:
 
 
 def _record(path: Path, figure) -> Keyframes:
-    record = load_record(path)
-    src = record["source"]
-    motion = load_motion(_resolve(src["file"], path, "source.file"))
-    key_frames = np.asarray(src["keyframe_frames"], dtype=int)
+    record = variation.load(path)
+    src = record.source
+    motion = load_motion(src.path(path))
+    key_frames = np.asarray(src.keyframe_frames, dtype=int)
     if key_frames.max() >= len(motion):
         raise InputError(path, "source.keyframe_frames", f"frame {key_frames.max()} is beyond the "
-                         f"{len(motion)} frames of {src['file']}; the record does not match its source")
+                         f"{len(motion)} frames of {src.file}; the record does not match its source")
     corpora: dict[str, Motion] = {}
-    keys = played(motion, record, lambda entry, where: _corpus_posture(entry["corpus"], motion, corpora, path, where))
+    keys = played(motion, record, lambda entry, where: _corpus_posture(entry.origin, motion, corpora, path, where))
     root = motion.skeleton.roots[0]
     sequence = replace(motion, rotations=keys.rotations, root_positions=keys.translations[:, root].copy(),
                        positions=keys.translations if motion.positions is not None else None)
-    tempo = 60.0 / (float(np.diff(key_frames).mean()) * float(src["frame_time"]))
+    tempo = 60.0 / (float(np.diff(key_frames).mean()) * src.frame_time)
     angles = _retarget(figure, sequence, path)
     original = _retarget(figure, motion.select(key_frames), path)
     return Keyframes(str(path), angles, keys.beats, tempo, keys.inserted, original, sequence)
 
 
-def _corpus_posture(corpus: dict, motion: Motion, cache: dict[str, Motion], path: Path,
+def _corpus_posture(corpus: variation.CorpusFrame | None, motion: Motion, cache: dict[str, Motion], path: Path,
                     where: str) -> tuple[np.ndarray, np.ndarray]:
     """Rotations and translations of an inserted posture given only by its corpus file and frame."""
-    if corpus["file"] not in cache:
-        cache[corpus["file"]] = load_motion(_resolve(corpus["file"], path, f"{where}.corpus.file"))
-    cmotion = cache[corpus["file"]]
+    if corpus is None:
+        raise InputError(path, f"{where}.posture", "an inserted posture needs its stored posture or a corpus frame")
+    if corpus.file not in cache:
+        cache[corpus.file] = load_motion(variation.resolve(corpus.file, path, f"{where}.corpus.file"))
+    cmotion = cache[corpus.file]
     if not cmotion.skeleton.same_topology(motion.skeleton):
         raise InputError(path, f"{where}.corpus.file", "corpus skeleton differs from the source's")
-    if not 0 <= corpus["frame"] < len(cmotion):
-        raise InputError(path, f"{where}.corpus.frame", f"{corpus['frame']} is outside 0..{len(cmotion) - 1}")
-    return cmotion.rotations[corpus["frame"]], cmotion.local_translations()[corpus["frame"]]
-
-
-def _resolve(file: str, record_path: Path, field: str) -> Path:
-    """A path as written in a record: as given (relative to the working directory), else beside the record."""
-    for candidate in (Path(file), record_path.parent / file):
-        if candidate.exists():
-            return candidate
-    raise InputError(record_path, field, f"{file} not found (as given, or next to the record)")
+    if not 0 <= corpus.frame < len(cmotion):
+        raise InputError(path, f"{where}.corpus.frame", f"{corpus.frame} is outside 0..{len(cmotion) - 1}")
+    return cmotion.rotations[corpus.frame], cmotion.local_translations()[corpus.frame]
 
 
 def _retarget(figure, motion: Motion, source: Path) -> np.ndarray:

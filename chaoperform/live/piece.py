@@ -9,62 +9,48 @@ from __future__ import annotations
 
 import numpy as np
 
-from chaoperform.chaos.integrate import Sampling
-from chaoperform.chaos.lyapunov import faithful_for
-from chaoperform.chaos.partition import AttractorPartition
-from chaoperform.chaos.stream import VariationStream
-from chaoperform.chaos.systems.base import get_system
+from chaoperform.corpus.discretise.cluster import DEFAULT_THRESHOLD_DEG
+from chaoperform.corpus.service import SmoothingSpec
+from chaoperform.corpus.sources import Genre
 from chaoperform.errors import InputError
-from chaoperform.figure.retarget import Retargeter
 from chaoperform.live.cues.base import Cue
 from chaoperform.live.lookahead import Keyframe
-from chaoperform.motion.io import load_motion
-from chaoperform.motion.keyframes import select_keyframes
+from chaoperform.pipeline import ChaosSpec, Pipeline, PipelineSpec
 from chaoperform.show import PieceSpec, VariationSpec
+
+
+def pipeline_spec(spec: PieceSpec, variation: VariationSpec) -> PipelineSpec:
+    """The pipeline a show's piece describes (the show's variation table gives its chaos)."""
+    where = f"pieces.{spec.name}"
+    chaos = ChaosSpec(variation.system, variation.params, variation.step, variation.transient, variation.skip,
+                      None if variation.faithful_for is not None else variation.perturbation,
+                      variation.faithful_for, tolerance=None)  # a show takes the nearest achievable K
+    smoothing = None if spec.smoothing == "none" else SmoothingSpec(
+        (Genre(spec.name, [str(p) for p in spec.corpus]),), method=spec.smoothing, discretise=spec.discretise,
+        threshold_deg=DEFAULT_THRESHOLD_DEG, library=None if spec.library is None else str(spec.library),
+        seed=variation.seed, where=f"{where}.library")
+    return PipelineSpec(spec.source, spec.keyframes, chaos, smoothing, variation.seed, f"{where}.keyframes")
 
 
 class PieceSource:
     """The live variation of one piece on one figure (a KeyframeSource for the look-ahead)."""
 
-    def __init__(self, spec: PieceSpec, variation: VariationSpec, figure) -> None:
+    def __init__(self, spec: PieceSpec, variation: VariationSpec, figure) -> None:  # noqa: ANN001 (a Figure)
         self.name = spec.name
         self.spec = spec
-        where = f"pieces.{spec.name}"
-        self.motion = load_motion(spec.source)
-        self.frames = select_keyframes(self.motion, spec.keyframes, source=f"{where}.keyframes")
-        if len(self.frames) < 2:
-            raise InputError(spec.source, f"{where}.keyframes", "a variation needs at least 2 keyframes")
+        pipeline = Pipeline(pipeline_spec(spec, variation))
+        self.motion, self.frames = pipeline.motion, pipeline.frames
         self.keys = self.motion.select(self.frames)
-        self.retargeter = Retargeter(figure, self.motion.skeleton, source=str(spec.source))
+        self.retargeter = pipeline.retargeter(figure)
         self.angles = np.asarray(self.retargeter.retarget_motion(self.keys), dtype=float)
-        system = get_system(variation.system)
-        sampling = Sampling(system, variation.params, variation.step, variation.transient, variation.skip)
-        self.partition = AttractorPartition(len(self.frames), sampling)
-        # a show takes the nearest achievable K (the show log's header records the perturbation used)
-        self.perturbation = (faithful_for(self.partition, variation.faithful_for, tolerance=None).perturbation
-                             if variation.faithful_for is not None else variation.perturbation)
+        self.partition, self.perturbation = pipeline.partition, pipeline.perturbation
+        self.keyframe_period_s = pipeline.period_s
         self.systems = variation.systems
-        self.own_system = system.name
+        self.own_system = pipeline.system.name
         self.params = variation.params
-        self.stream = VariationStream(self.partition, self.perturbation)
-        self.smoother = self._smoother(variation.seed) if spec.smoothing != "none" else None
+        self.stream = pipeline.stream()
+        self.smoother = pipeline.smoother
         self.prev: int | None = None
-
-    @property
-    def keyframe_period_s(self) -> float:
-        return float(np.median(np.diff(self.frames))) * self.motion.frame_time
-
-    def _smoother(self, seed: int):
-        from chaoperform.corpus.discretise import Cluster
-        from chaoperform.corpus.discretise.cluster import DEFAULT_THRESHOLD_DEG
-        from chaoperform.corpus.options import open_model
-        from chaoperform.corpus.smoother import Options, Smoother
-        from chaoperform.corpus.sources import Genre
-
-        genres = [Genre(self.name, [str(p) for p in self.spec.corpus])]
-        model, _ = open_model(genres, self.motion, Cluster(DEFAULT_THRESHOLD_DEG, None), self.keyframe_period_s)
-        return Smoother(model, self.motion, self.frames, Options(method=self.spec.smoothing, seed=seed),
-                        period_s=self.keyframe_period_s)
 
     # --- KeyframeSource ----------------------------------------------------------------------------
     def produce(self) -> list[Keyframe]:
