@@ -16,7 +16,7 @@ import pytest
 from hypothesis import HealthCheck, given, settings
 from hypothesis import strategies as st
 
-from chaoperform.chaos.record import load_record
+from chaoperform import record as variation
 from chaoperform.cli import main
 from chaoperform.errors import InputError
 from chaoperform.figure.definition import load_figure
@@ -403,6 +403,6 @@ def test_fuzzed_records(tmp_path, record_doc):
     def check(doc):
         path = tmp_path / "fuzz.json"
         path.write_text(json.dumps(doc))
-        accepted_or_refused(lambda: load_record(path))
+        accepted_or_refused(lambda: variation.load(path))
 
     check()
