@@ -68,10 +68,14 @@ def fresh_clone(into: Path) -> None:
         shutil.copytree(REPO, into, symlinks=True, ignore=shutil.ignore_patterns(*LEFT_BEHIND))
         return
     for name in filter(None, listed.split("\0")):
-        source = REPO / name
-        if source.is_file() and not name.endswith(".calibration.toml"):
-            (into / name).parent.mkdir(parents=True, exist_ok=True)
-            shutil.copy2(source, into / name, follow_symlinks=False)
+        source, target = REPO / name, into / name
+        if name.endswith(".calibration.toml") or not (source.is_file() or source.is_symlink()):
+            continue
+        target.parent.mkdir(parents=True, exist_ok=True)
+        if source.is_symlink():              # chaoperform/_bundled/ links to the top-level folders
+            target.symlink_to(os.readlink(source))
+        else:
+            shutil.copy2(source, target)
 
 
 def test_conventions_are_applied_as_documented():
