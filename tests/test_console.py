@@ -5,6 +5,7 @@ the emulator's own record or the show log; the page's numbers are checked agains
 from __future__ import annotations
 
 import argparse
+import contextlib
 import json
 import os
 import re
@@ -20,7 +21,7 @@ from hypothesis import given, strategies as st
 
 from chaoperform.console.address import parse_address
 from chaoperform.live.outcome import ExitCode
-from chaoperform.console.requests import BODY_LIMIT, NAMES, BadRequest, RateLimit, parse_cue
+from chaoperform.console.requests import BODY_LIMIT, NAMES, BadRequest, ClientLimits, RateLimit, parse_cue
 from tests.conftest import REPO
 from tests.test_perform_e2e import event_time, goal_frames, log_records, wait_for
 
@@ -71,6 +72,15 @@ def test_rate_limit_bounds_bursts():
     assert [limit.take() for _ in range(4)] == [True, True, True, False]
     now[0] += 0.1
     assert limit.take() and not limit.take()
+
+
+def test_client_limits_keep_a_flood_from_throttling_another_client():
+    now = [0.0]
+    limits = ClientLimits(10.0, 3, clients=2, clock=lambda: now[0])
+    assert [limits.take((False, "10.0.0.9")) for _ in range(5)] == [True, True, True, False, False]
+    assert limits.take((True, "10.0.0.9")) and limits.take((False, "10.0.0.1"))     # the operator, another host
+    limits.take((False, "10.0.0.2"))                  # a third client: the least recently heard one is dropped
+    assert limits.take((False, "10.0.0.9")) is False and len(limits._buckets) == 2
 
 
 def test_console_address():
@@ -151,17 +161,26 @@ def browser():
         b.close()
 
 
-@pytest.fixture(scope="module")
-def page(browser, show):
+@contextlib.contextmanager
+def opened(browser, url: str, width: int = 1200, height: int = 900):
+    """A page on `url` in a new browser context, with the patient timeouts of a busy machine."""
     from playwright.sync_api import expect
 
-    context = browser.new_context(viewport={"width": 1200, "height": 900})
+    context = browser.new_context(viewport={"width": width, "height": height})
     context.set_default_timeout(TIMEOUT_MS)
     expect.set_options(timeout=TIMEOUT_MS)
-    page = context.new_page()
-    page.goto(show["url"])
-    yield page
-    context.close()
+    try:
+        page = context.new_page()
+        page.goto(url)
+        yield page
+    finally:
+        context.close()
+
+
+@pytest.fixture(scope="module")
+def page(browser, show):
+    with opened(browser, show["url"]) as page:
+        yield page
 
 
 def records(show) -> list[dict]:

@@ -14,7 +14,7 @@ from chaoperform.ensemble.conductor import NodeView
 from chaoperform.figure.definition import load_figure
 from chaoperform.live.log import read_records
 from tests.conftest import REPO
-from tests.test_console import TIMEOUT_MS, Show, browser  # noqa: F401  (the browser fixture)
+from tests.test_console import Show, browser, opened  # noqa: F401  (the browser fixture)
 from tests.test_perform_e2e import event_time, wait_for
 
 pytest.importorskip("zenoh")
@@ -74,21 +74,20 @@ def conductor_log(trio) -> list[dict]:
 
 @pytest.fixture(scope="module")
 def page(browser, trio):  # noqa: F811
-    from playwright.sync_api import expect
-
-    context = browser.new_context(viewport={"width": 1400, "height": 1000})
-    context.set_default_timeout(TIMEOUT_MS)
-    expect.set_options(timeout=TIMEOUT_MS)
-    page = context.new_page()
-    page.goto(trio["url"])
-    yield page
-    context.close()
+    with opened(browser, trio["url"], 1400, 1000) as page:
+        yield page
 
 
-def test_three_panels_appear_and_update(page):
-    page.wait_for_function("window.consoleState.state && window.consoleState.state.panels.length === 3"
-                           " && window.consoleState.state.panels.every(p => p.phase === 'run' && p.t > 0.5)",
-                           timeout=180_000)
+def test_three_panels_appear_and_update(page, trio):
+    from playwright.sync_api import TimeoutError as PageTimeout
+
+    try:
+        page.wait_for_function("window.consoleState.state && window.consoleState.state.panels.length === 3"
+                               " && window.consoleState.state.panels.every(p => p.phase === 'run' && p.t > 0.5)",
+                               timeout=180_000)
+    except PageTimeout:
+        pytest.fail(f"the trio never ran: {page.evaluate('JSON.stringify(window.consoleState.state)')[:2000]}\n"
+                    f"{trio['show'].output()}")
     assert page.locator("section.panel").count() == 3
     state = page.evaluate("window.consoleState.state.panels")
     assert [p["name"] for p in state] == list(FIGURES)
