@@ -78,6 +78,8 @@ def test_both_vendors_have_the_same_shape(vendor):
     assert codec.BROADCAST_ID == 0xFE and 0 < codec.MAX_ID < codec.BROADCAST_ID
     for table in tables:
         assert models.error_map(table), table.name
+        for code, rate in table.extra.get("baud_codes", {}).items():   # Dynamixel 1.0 computes its codes
+            assert table.baud_code(int(rate)) == int(code)
         for name, spec in table.models.items():
             assert models.lookup(name) == (table, spec)
     with pytest.raises(InputError):

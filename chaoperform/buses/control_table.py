@@ -127,6 +127,13 @@ class ControlTable:
     def model_by_number(self, number: int) -> ModelSpec | None:
         return next((m for m in self.models.values() if m.number == number), None)
 
+    def baud_code(self, rate: int) -> int:
+        """The Baud_Rate register value of a rate in bits/s, from the table's [baud_codes]."""
+        codes = {int(r): int(c) for c, r in self.extra["baud_codes"].items()}
+        if rate not in codes:
+            raise ValueError(f"{self.name} servos have no {rate} baud setting; choose from {sorted(codes)}")
+        return codes[rate]
+
 
 def _int_or(value: Any, default: int) -> int:
     return default if value is None else int(value)

@@ -23,12 +23,12 @@ from typing import Any, TextIO
 
 from chaoperform.buses import SERIAL_KINDS, open_bus
 from chaoperform.buses.base import Bus, BusError, BusTimeout, ServoInfo
+from chaoperform.buses.dynamixel import models as dynamixel_models
+from chaoperform.buses.feetech import models as feetech_models
 from chaoperform.commands.scan import COMMON_BAUDS, ID_RANGE
 from chaoperform.errors import InputError
 from chaoperform.figure.definition import Figure, Servo, load_figure
 
-# STS/SMS/SCS Baud_Rate codes that all sources agree on (buses/feetech/tables/sts.toml).
-FEETECH_BAUD_CODES = {1_000_000: 0, 500_000: 1, 250_000: 2, 128_000: 3, 115_200: 4}
 FACTORY_ID = 1
 SEARCH_TIMEOUT_MS = 10.0
 
@@ -60,8 +60,11 @@ class Setup:
         self.kind = figure.bus.kind
         if self.kind not in SERIAL_KINDS:
             raise InputError(figure.path, "bus.kind", f"{self.kind!r} servos have no ids to set")
-        if self.kind == "feetech" and figure.bus.baud not in FEETECH_BAUD_CODES:
-            raise InputError(figure.path, "bus.baud", f"choose one of {sorted(FEETECH_BAUD_CODES)}")
+        if self.kind == "feetech":
+            try:
+                feetech_models.lookup(figure.bus.model)[0].baud_code(figure.bus.baud)
+            except ValueError as err:
+                raise InputError(figure.path, "bus.baud", str(err)) from None
         self.bauds = [figure.bus.baud, *(b for b in COMMON_BAUDS[self.kind] if b != figure.bus.baud)]
 
     @contextmanager
@@ -93,10 +96,8 @@ class Setup:
 
     def baud_code(self, bus: Any) -> int:
         if self.kind == "feetech":
-            return FEETECH_BAUD_CODES[self.figure.bus.baud]
-        from chaoperform.buses.dynamixel import models
-
-        return models.baud_code(bus.table, self.figure.bus.baud)
+            return bus.table.baud_code(self.figure.bus.baud)
+        return dynamixel_models.baud_code(bus.table, self.figure.bus.baud)
 
     def write(self, bus: Bus, servo_id: int, name: str, value: int) -> None:
         """An EEPROM write with torque off; a missing reply is tolerated (a servo may answer as its new self)."""

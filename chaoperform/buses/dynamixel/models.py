@@ -68,9 +68,7 @@ def baud_rate(table: ControlTable, code: int) -> int:
 
 
 def baud_code(table: ControlTable, rate: int) -> int:
+    """Baud_Rate register value of a rate: 2.0 from the code table, 1.0 2 Mbps / (value + 1)."""
     if "baud_codes" in table.extra:
-        codes = {int(r): int(c) for c, r in table.extra["baud_codes"].items()}
-        if rate not in codes:
-            raise ValueError(f"{table.name} servos have no {rate} baud setting; choose from {sorted(codes)}")
-        return codes[rate]
+        return table.baud_code(rate)
     return max(0, round(2_000_000 / rate) - 1)
