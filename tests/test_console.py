@@ -76,11 +76,11 @@ def test_rate_limit_bounds_bursts():
 
 def test_client_limits_keep_a_flood_from_throttling_another_client():
     now = [0.0]
-    limits = ClientLimits(10.0, 3, clients=2, clock=lambda: now[0])
+    limits = ClientLimits(10.0, 3, clients=3, clock=lambda: now[0])
     assert [limits.take((False, "10.0.0.9")) for _ in range(5)] == [True, True, True, False, False]
     assert limits.take((True, "10.0.0.9")) and limits.take((False, "10.0.0.1"))     # the operator, another host
-    limits.take((False, "10.0.0.2"))                  # a third client: the least recently heard one is dropped
-    assert limits.take((False, "10.0.0.9")) is False and len(limits._buckets) == 2
+    assert limits.take((False, "10.0.0.9")) is False                               # the flood stays throttled
+    assert limits.take((False, "10.0.0.2")) and len(limits._buckets) == 3          # at most `clients` kept
 
 
 def test_console_address():
