@@ -114,6 +114,18 @@ def test_end_of_input_quits_without_writing_and_a_crossed_limit_is_refused(tmp_p
     assert not path.with_name("marionette.calibration.toml").exists()
 
 
+def test_the_next_servo_waits_until_the_selected_one_has_arrived(tmp_path, monkeypatch):
+    path = copy_figure(tmp_path, "marionette")
+    figure = load_figure(path)
+    with dynamixel_bus([(s.id, s.model) for s in figure.servos]) as emu:
+        assert jog(monkeypatch, path, emu.port, "r_el ---- l_el ++ u\n") == 0
+        goals = goal_writes(emu.events)
+    def changes(servo_id: int) -> list[float]:
+        return [t1 for (_, g0), (t1, g1) in zip(goals[servo_id], goals[servo_id][1:]) if g1 != g0]
+    assert changes(5) and changes(6) and max(changes(5)) < min(changes(6))
+    assert goals[5][-1][1] == 2048 - round(0.2 / TICK_RAD)       # r_el arrived before l_el started
+
+
 def test_a_bad_jog_speed_is_one_line_and_exit_2(tmp_path, capsys):
     assert main(["jog", "marionette", "--speed", "0"]) == 2
     err = capsys.readouterr().err

@@ -44,8 +44,8 @@ from chaoperform.live.busworker import BusWorker
 SPEED = Bound(0.0, 2.0, open_lo=True, unit="rad/s")
 STEP = Bound(0.0, 0.5, open_lo=True, unit="rad")
 RATE = Bound(10.0, 200.0, unit="Hz")
-SETTLED_TICKS = 1          # a present position this close to the goal has arrived
-STOPPED_S = 0.25           # or, not moving more than SETTLED_TICKS for this long, it stopped short (a stop)
+SETTLED_TICKS = 1          # a servo not moving more than this for STOPPED_S has stopped (short of its goal:
+STOPPED_S = 0.25           # a mechanical stop, or holding a tick off it); at its goal it has arrived at once
 COMMAND_TIMEOUT_S = 2.0    # torque on/off must be done within this
 HELP = ("NAME/ID select, n/p next/previous, +/- step, l/u lower/upper limit here, w write limits, q quit, h help")
 
@@ -82,13 +82,20 @@ class Jog:
         self.selected = 0
         self.found: dict[str, dict[str, float]] = {}
         self.unwritten = False
-        self._limit: str | None = None     # "lower" / "upper" while waiting for the servo to stop
+        self._limit: str | None = None     # "lower" / "upper" / "arrive" while waiting for the servo to stop
+        self._moved = False                # the selected servo was stepped since it last stopped
         self._read: tuple[object, float] | None = None
         self._still: tuple[int, float] | None = None   # (ticks, since when) of the servo not moving
 
-    @property
-    def busy(self) -> bool:
-        return self._limit is not None
+    def ready_for(self, word: str) -> bool:
+        """False while a limit is being taken, and for a servo selection until the servo stepped last has
+        stopped (one servo at a time)."""
+        if self._limit is None and self._moved and self._selects(word):
+            self._wait("arrive")
+        return self._limit is None
+
+    def _selects(self, word: str) -> bool:
+        return word in ("n", "p") or word in self.figure.names or word.isascii() and word.isdigit()
 
     @property
     def servo(self):
@@ -108,7 +115,7 @@ class Jog:
         elif word and set(word) <= {"+", "-"} and len(set(word)) == 1:
             self._move(len(word) * (1 if word[0] == "+" else -1))
         elif word in ("l", "u"):
-            self._limit, self._read, self._still = ("lower" if word == "l" else "upper"), None, None
+            self._wait("lower" if word == "l" else "upper")
         elif word == "w":
             write(self.found)
             self.unwritten = False
@@ -117,6 +124,9 @@ class Jog:
         elif word:
             self.console.print(f"[yellow]{word!r}: not a command or servo ({HELP})[/yellow]")
         return True
+
+    def _wait(self, kind: str) -> None:
+        self._limit, self._read, self._still = kind, None, None
 
     def _say(self) -> None:
         s = self.servo
@@ -127,13 +137,14 @@ class Jog:
         i = self.selected
         wanted = self.target[i] + steps * self.step
         self.target[i] = min(max(wanted, self.gate.lower[i]), self.gate.upper[i])
+        self._moved = True
         if self.target[i] != wanted:
             self.console.print(f"[yellow]{self.servo.name}: at the gate's limit[/yellow]")
         self._say()
 
     def follow(self, setpoint: SafeSetpoint, held: bool) -> None:
-        """After each tick: a held (colliding) move stops where it is; a pending limit is taken once the servo
-        has arrived at the gate's setpoint, or has stopped short of it for STOPPED_S."""
+        """After each tick: a held (colliding) move stops where it is; a pending limit (or wait) is taken once
+        the servo has arrived at the gate's setpoint, or has stopped short of it for STOPPED_S."""
         if held:
             self.target = np.array(setpoint.angles)
             self.console.print(f"[yellow]{self.servo.name}: the gate holds here (collision)[/yellow]")
@@ -148,7 +159,7 @@ class Jog:
                 if self._still is None or abs(ticks - self._still[0]) > SETTLED_TICKS:
                     self._still = (ticks, sent)
                 goal = int(self.figure.to_ticks(setpoint.angles)[i])
-                if abs(ticks - goal) <= SETTLED_TICKS or sent - self._still[1] >= STOPPED_S:
+                if ticks == goal or sent - self._still[1] >= STOPPED_S:
                     self._take(ticks)
                     return
         if self._read is None:
@@ -156,7 +167,9 @@ class Jog:
 
     def _take(self, ticks: int) -> None:
         s, kind = self.servo, self._limit
-        self._limit = None
+        self._limit, self._moved = None, False
+        if kind == "arrive":
+            return
         angle = round((ticks - s.zero_offset) / (s.sign * s.ticks_per_rev / (2 * math.pi)), 4)
         row = self.found.setdefault(s.name, {})
         other = row.get("upper" if kind == "lower" else "lower")
@@ -205,12 +218,12 @@ def _session(figure, bus, rate: float, step: float, lines: Lines, write, console
         words: deque[str] = deque()
         tick = 0
         while True:
-            if not words and not jog.busy:
+            if not words:
                 try:
                     words.extend((lines.poll() or "").split())
                 except EOFError:
                     words.append("q")
-            if words and not jog.busy and not jog.do(words.popleft(), write):
+            if words and jog.ready_for(words[0]) and not jog.do(words.popleft(), write):
                 break
             setpoint, intervention = gate.filter(jog.target, time.monotonic() - t0)
             worker.submit(setpoint, tick)
