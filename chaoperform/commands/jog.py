@@ -7,7 +7,8 @@ Jogging ranges over the figure's own limits (an earlier calibration's narrower o
 offsets and signs are kept). "Limit here" takes the servo's present position once it has stopped (so a
 mechanical stop short of the goal counts), and `w` writes the limits set into the calibration overlay
 (beside the figure, or for a bundled figure in the user directory), keeping every other row. On quit each
-servo does what the figure says for a stop: torque off, or hold.
+servo does what the figure says for a stop: torque off, or hold. One servo moves at a time: selecting another
+waits until the one stepped last has stopped.
 
 Commands, from a terminal as single keys, otherwise one or more per stdin line (words):
   NAME or ID   select that servo (lines only)      n / p   select the next / previous servo
