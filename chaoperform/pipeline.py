@@ -11,6 +11,7 @@ from collections.abc import Mapping
 from dataclasses import dataclass, field
 from functools import cached_property
 from pathlib import Path
+from typing import TYPE_CHECKING
 
 import numpy as np
 
@@ -21,13 +22,15 @@ from chaoperform.chaos.lyapunov import faithful_for, largest_lyapunov
 from chaoperform.chaos.partition import AttractorPartition, displaced
 from chaoperform.chaos.stream import VariationStream
 from chaoperform.chaos.systems.base import System, get_system
-from chaoperform.corpus.service import SmoothingSpec, open_smoother
-from chaoperform.corpus.smoother import Smoother
 from chaoperform.errors import InputError
-from chaoperform.figure.retarget import Retargeter
 from chaoperform.motion.io import load_motion
 from chaoperform.motion.keyframes import select_keyframes
 from chaoperform.record import Parameters, SmoothingSettings, Source
+
+if TYPE_CHECKING:  # the corpus (networkx, scipy) and the figure (MuJoCo) load only when a piece uses them
+    from chaoperform.corpus.service import SmoothingSpec
+    from chaoperform.corpus.smoother import Smoother
+    from chaoperform.figure.retarget import Retargeter
 
 
 @dataclass(frozen=True)
@@ -137,6 +140,8 @@ class Pipeline:
         """The corpus smoother of the spec's smoothing and the settings a record keeps (None: no smoothing)."""
         if self.spec.smoothing is None:
             return None
+        from chaoperform.corpus.service import open_smoother
+
         return open_smoother(self.spec.smoothing, self.motion, self.frames, self.period_s)
 
     @property
@@ -145,4 +150,6 @@ class Pipeline:
 
     def retargeter(self, figure) -> Retargeter:  # noqa: ANN001 (a Figure)
         """The figure's retargeter for the source skeleton."""
+        from chaoperform.figure.retarget import Retargeter
+
         return Retargeter(figure, self.motion.skeleton, source=str(self.spec.source))

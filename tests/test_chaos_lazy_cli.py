@@ -39,3 +39,12 @@ def test_running_a_command_imports_only_that_one():
 def test_an_unknown_command_is_an_argparse_error():
     run = subprocess.run([sys.executable, "-m", "chaoperform", "varyy"], capture_output=True, text=True)
     assert run.returncode == 2 and "invalid choice: 'varyy'" in run.stderr
+
+
+def test_vary_without_a_corpus_imports_neither_scipy_nor_the_corpus(tmp_path):
+    """`vary` of a piece (no --corpus, no --bvh) stays clear of scipy, networkx and MuJoCo: a third of a second."""
+    probe = ("import sys; from chaoperform.cli import main\n"
+             f"main(['vary', 'shows/pieces/port_de_bras.poses.json', '--out', {str(tmp_path / 'v.json')!r}])\n"
+             "print('HEAVY', sorted({m.split('.')[0] for m in sys.modules} & {'scipy', 'networkx', 'mujoco'}))")
+    run = subprocess.run([sys.executable, "-c", probe], capture_output=True, text=True, check=True)
+    assert "HEAVY []" in run.stdout, run.stdout

@@ -1,7 +1,7 @@
 """The attractor partition: N generators on the trajectory from x0, one Voronoi cell per keyframe.
 
 Generator i is the i-th sampled point after the transient (every skip+1 RK4 steps) from x0; cell i is
-the set of attractor points nearer to generator i than to any other, found with a KD-tree. The
+the set of attractor points nearer to generator i than to any other (chaoperform.chaos.nearest). The
 trajectory from x0 therefore spells 0, 1, ..., N-1: the original piece.
 """
 
@@ -10,12 +10,9 @@ from __future__ import annotations
 from collections.abc import Sequence
 
 import numpy as np
-from scipy.spatial import cKDTree
-
 from chaoperform.chaos.integrate import Sampling
+from chaoperform.chaos.nearest import NearestGenerator
 from chaoperform.errors import InputError
-
-PARALLEL_FROM = 20_000  # points; below this, starting query threads costs more than it saves (~0.7 ms)
 
 
 class AttractorPartition:
@@ -27,9 +24,8 @@ class AttractorPartition:
         self.sampling = sampling
         self.x0 = np.array(sampling.system.x0 if x0 is None else x0, dtype=float)
         self.generators, _ = sampling.points(sampling.start(self.x0), n)
-        self.tree = cKDTree(self.generators)
-        distances, _ = self.tree.query(self.generators, k=2, workers=1)
-        self.spacing = distances[:, 1]  # distance from each generator to its nearest neighbour
+        self.lookup = NearestGenerator(self.generators)
+        self.spacing = self.lookup.spacing()  # distance from each generator to its nearest neighbour
         if self.spacing.min() == 0.0:
             raise InputError("--system", None, f"the {sampling.system.name} trajectory repeats a point (a fixed "
                              "point or cycle), so keyframes would share a cell; choose chaotic parameters")
@@ -41,9 +37,7 @@ class AttractorPartition:
 
     def cells(self, points: np.ndarray) -> np.ndarray:
         """Cell (keyframe index) of each point, shape points.shape[:-1]."""
-        many = points.size >= PARALLEL_FROM * points.shape[-1]
-        _, idx = self.tree.query(points, workers=-1 if many else 1)
-        return np.asarray(idx, dtype=np.int64)
+        return self.lookup.query(points)
 
 
 def displaced(x0: np.ndarray, perturbation: float | Sequence[float]) -> np.ndarray:

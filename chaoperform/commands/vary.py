@@ -156,9 +156,6 @@ def render(motion: Motion, record: Record) -> Motion:
 
 
 def run(args: argparse.Namespace) -> int:
-    from chaoperform.corpus.render import render as corpus_render
-    from chaoperform.corpus.smoothing import smooth_record
-    from chaoperform.motion.bvh import write_bvh
     from chaoperform.pipeline import Pipeline
 
     outputs = Outputs(("--out", args.out), ("--bvh", args.bvh))
@@ -172,12 +169,17 @@ def run(args: argparse.Namespace) -> int:
     record = Record.of_variation(pipeline.source, parameters, indices, kept)
     motion = pipeline.motion
     if pipeline.smoothing is not None:
+        from chaoperform.corpus.smoothing import smooth_record  # the corpus (networkx, scipy) only when asked
+
         smoother, settings = pipeline.smoothing
         record = smooth_record(record, smoother, motion.skeleton, motion.positions is not None, settings)
         corpus_cli.report(record.smoothing)
     with outputs:
         outputs.write("--out", lambda path: variation.write(record, path))
         if args.bvh:
+            from chaoperform.corpus.render import render as corpus_render
+            from chaoperform.motion.bvh import write_bvh
+
             played = corpus_render(motion, record) if record.smoothing is not None else render(motion, record)
             outputs.write("--bvh", lambda path: write_bvh(played, path))
     asked = f" (asked {parameters.faithful_for:g})" if parameters.faithful_for is not None else ""

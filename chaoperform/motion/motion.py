@@ -5,7 +5,6 @@ from __future__ import annotations
 from dataclasses import dataclass, replace
 
 import numpy as np
-from scipy.spatial.transform import Rotation
 
 from chaoperform.motion.quaternion import hemisphere_align, slerp
 from chaoperform.motion.skeleton import Skeleton
@@ -53,6 +52,8 @@ class Motion:
 
     def world(self) -> tuple[np.ndarray, np.ndarray]:
         """Forward kinematics: world joint positions (F, J, 3) and world rotations (F, J, 4)."""
+        from scipy.spatial.transform import Rotation  # a third of a second to import: only when used
+
         trans = self.local_translations()
         pos = np.zeros_like(trans)
         rots: list[Rotation] = []
