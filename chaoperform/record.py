@@ -402,7 +402,7 @@ class _Fields:
 
     def __init__(self, data: Any, name: str, where: str) -> None:
         self.name, self.where = name, where
-        self.require(isinstance(data, dict), "", "must be a JSON object" if where else "must be a JSON object")
+        self.require(isinstance(data, dict), "", "must be a JSON object")
         self.data: Json = data
 
     def field(self, key: str) -> str:
