@@ -20,6 +20,7 @@ from pythonosc.udp_client import SimpleUDPClient
 from chaoperform.live.log import read_records
 from chaoperform.live.outcome import ExitCode
 from tests.conftest import REPO
+from tests.stage import assert_safe_motion
 
 TEMPO_AFTER, TEMPO_SLOW = 150.0, 40.0
 
@@ -153,33 +154,13 @@ def test_torque_on_before_motion_and_motion_starts_from_present(performance):
 
 
 def test_every_goal_inside_limits_and_steps_within_speed(performance):
+    """The rule (tests/stage.py) from the emulator's record: limits, and max speed x elapsed per servo."""
     figure = performance["figure"]
-    ids = [int(i) for i in figure.ids]
-    times, ticks = goal_frames(performance["record"], ids)
-    assert len(times) > 1000
-    angles = figure.from_ticks(ticks)
-    resolution = 2 * np.pi / 4096
-    assert np.all(angles >= figure.lower - resolution) and np.all(angles <= figure.upper + resolution)
-    # Per control tick: match every goal the emulator received to the gated setpoint of its tick (the show
-    # log), in order; then each step between consecutive goals is within max speed x the ticks' time.
-    setpoints = [r for r in performance["log"] if r["type"] == "setpoint"]
-    tick_time = np.array([r["t"] for r in setpoints])
-    logged = figure.to_ticks(np.array([r["angles"] for r in setpoints]))
-    period = 0.01
-    credit = np.concatenate([[0.0], np.cumsum(np.clip(np.diff(tick_time), period, 2 * period))])
-    matched, j = [], 0
-    for row in ticks[1:]:                       # the first goal is the present position, before the ticks
-        while j < len(logged) and np.abs(logged[j] - row).max() > 1:
-            j += 1
-        assert j < len(logged), "a goal reached the bus that is not a gated setpoint of the show"
-        matched.append(j)
-        j += 1
-    matched = np.array(matched)
-    steps = np.abs(np.diff(angles[1:], axis=0))
-    allowed = figure.max_speed * np.diff(credit[matched])[:, None] + 3 * resolution
-    assert np.all(steps <= allowed)
-    assert np.mean(np.diff(matched) == 1) > 0.97, "most ticks reach the bus"
-    assert steps.max() > 0.5 * (figure.max_speed * period).min(), "the figure hardly moved"
+    measured = assert_safe_motion(performance)
+    assert measured["goals"] > 1000 * len(figure.ids)
+    times, ticks = goal_frames(performance["record"], [int(i) for i in figure.ids])
+    steps = np.abs(np.diff(figure.from_ticks(ticks), axis=0))
+    assert steps.max() > 0.5 * (figure.max_speed * 0.01).min(), "the figure hardly moved"
 
 
 def test_tempo_cue_speeds_up_motion(performance):
