@@ -46,13 +46,14 @@ class VariationSpec:
     params: Mapping[str, float] = field(default_factory=dict)
     perturbation: float | tuple[float, ...] = 1e-3
     faithful_for: float | None = None
-    skip: int = 8
+    skip: int | None = None  # None: derived from the keyframe count, as vary does (chaoperform.chaos.coverage)
     step: float = 0.01
     transient: int = 1000
     seed: int = 0
     cue_perturbation: float = 0.05   # size of a /perturb with no argument, and the top of a perturb CC
     # systems a /system cue may pick, by registered name -> System; resolved at load (the show's own first)
     systems: Mapping[str, Any] = field(default_factory=dict)
+    phrase_length: float | str | None = None  # chose `system` among `systems` (chaoperform.chaos.phrase)
 
 
 @dataclass(frozen=True)
@@ -347,6 +348,8 @@ def _corpus(c: _Checker) -> Validator:
 
 
 def _variation(c: _Checker, data: Any) -> VariationSpec:
+    from chaoperform.chaos.phrase import parse_phrase, system_for_phrase
+
     def perturbation(value: Any, where: str) -> float | tuple[float, ...]:
         if isinstance(value, list):
             if not value:
@@ -364,11 +367,17 @@ def _variation(c: _Checker, data: Any) -> VariationSpec:
         "faithful_for": c.bounded(bounds.FAITHFUL_FOR), "skip": c.bounded(bounds.SKIP),
         "step": c.bounded(bounds.STEP), "transient": c.bounded(bounds.TRANSIENT), "seed": c.bounded(bounds.SEED),
         "cue_perturbation": c.number(0.0, open_lo=True), "systems": _system_list(c),
+        "phrase_length": lambda value, where: parse_phrase(value, c.path, where),
     }, perturbation=None, systems=None))
     if t["perturbation"] is not None and t["faithful_for"] is not None:
         raise c.fail("variation.faithful_for", "give perturbation or faithful_for, not both")
     if t["perturbation"] is None:
         t["perturbation"] = VariationSpec.perturbation if t["faithful_for"] is None else 0.0
+    if t["phrase_length"] is not None:
+        if "system" in data:
+            raise c.fail("variation.phrase_length", "give system or phrase_length, not both")
+        offered = _declared_systems(c, None, t["systems"])
+        t["system"] = system_for_phrase(t["phrase_length"], offered, c.path, "variation.phrase_length")
     _check_system(c, t["system"], t["params"])
     t["systems"] = _declared_systems(c, t["system"], t["systems"])
     return VariationSpec(**t)
@@ -382,13 +391,12 @@ def _system_list(c: _Checker) -> Validator:
     return check
 
 
-def _declared_systems(c: _Checker, own: str, entries: tuple[str, ...] | None) -> dict[str, Any]:
+def _declared_systems(c: _Checker, own: str | None, entries: tuple[str, ...] | None) -> dict[str, Any]:
     """The systems cues may pick, by registered name; a package.module:attribute entry is imported here,
-    at load time, from the show file. Default: the show's own system and every registered one."""
+    at load time, from the show file. Default: the show's own system (if given) and every registered one."""
     from chaoperform.chaos.systems import get_system, system_names
 
-    first = get_system(own)
-    out = {first.name: first}
+    out = {} if own is None else {get_system(own).name: get_system(own)}
     for i, entry in enumerate(entries if entries is not None else system_names()):
         try:
             system = get_system(entry)

@@ -15,6 +15,7 @@ from collections.abc import Callable, Iterator, Mapping, Sequence
 
 import numpy as np
 
+from chaoperform.chaos.coverage import covering_skip
 from chaoperform.chaos.integrate import Sampling, State
 from chaoperform.chaos.partition import AttractorPartition, displaced
 from chaoperform.chaos.systems.base import System, get_system
@@ -78,13 +79,16 @@ class VariationStream(Iterator[int]):
             self.perturbation = 0.0
             self._restart(self.partition.x0)
 
-    def set_system(self, system: System | str, params: Mapping[str, float] | None = None) -> None:
+    def set_system(self, system: System | str, params: Mapping[str, float] | None = None,
+                   derive_skip: bool = False) -> None:
         """Re-partition the same number of keyframes on another system and restart from its x0 + perturbation.
 
-        Give a System (as the live cues do) to stay clear of the registry; a name is looked up there.
+        Give a System (as the live cues do) to stay clear of the registry; a name is looked up there. The
+        skip stays, unless ``derive_skip``: then the new system's covering skip (chaoperform.chaos.coverage).
         """
-        old = self.partition.sampling
-        sampling = Sampling(get_system(system), params or {}, old.h, old.transient, old.skip)
+        old, target = self.partition.sampling, get_system(system)
+        skip = covering_skip(self.partition.n, target, params, old.h, old.transient) if derive_skip else old.skip
+        sampling = Sampling(target, params or {}, old.h, old.transient, skip)
         partition = AttractorPartition(self.partition.n, sampling)
         start = displaced(partition.x0, self.perturbation)
         with self._lock:

@@ -35,6 +35,7 @@ import numpy as np
 from chaoperform import bounds
 from chaoperform import record as variation
 from chaoperform.chaos.metrics import kept_of_original
+from chaoperform.chaos.phrase import parse_phrase, system_for_phrase
 from chaoperform.chaos.systems import system_names
 from chaoperform.corpus import cli as corpus_cli
 from chaoperform.errors import InputError
@@ -54,8 +55,12 @@ def configure_variation(parser: argparse.ArgumentParser) -> None:
     parser.add_argument("--keyframes", metavar="all|auto|HZ",
                         help="key postures: every frame, pauses of the body, or a rate in Hz "
                              "(default: all for a .poses.json piece, auto for motion capture)")
-    parser.add_argument("--system", default="lorenz", metavar="NAME",
-                        help=f"chaotic system: {', '.join(system_names())} or package.module:attribute")
+    which = parser.add_mutually_exclusive_group()
+    which.add_argument("--system", default="lorenz", metavar="NAME",
+                       help=f"chaotic system: {', '.join(system_names())} or package.module:attribute (lorenz)")
+    which.add_argument("--phrase-length", metavar="K|short|long",
+                       help="choose the system by the phrases of the original a variation keeps: the one whose "
+                            "measured mean run (keyframes) is nearest K (lorenz 2.4, rossler 5.8; docs/variations.md)")
     parser.add_argument("--param", action="append", default=[], metavar="NAME=VALUE",
                         help="override a system parameter, e.g. --param r=30 (repeatable)")
     amount = parser.add_mutually_exclusive_group()
@@ -108,6 +113,8 @@ def chaos_spec(args: argparse.Namespace) -> ChaosSpec:
     from chaoperform.pipeline import ChaosSpec
 
     perturbation = None if args.perturb is None else parse_perturbation(args.perturb)
+    if args.phrase_length is not None:
+        args.system = system_for_phrase(parse_phrase(args.phrase_length, "--phrase-length"), system_names())
     return ChaosSpec(args.system, _params(args.param), args.step, args.transient, args.skip, perturbation,
                      args.faithful_for, tolerance=0.2)
 

@@ -48,6 +48,7 @@ class PieceSource:
         self.systems = variation.systems
         self.own_system = pipeline.system.name
         self.params = variation.params
+        self.derive_skip = variation.skip is None  # a /system cue re-derives it, as the piece's own was
         self.stream = pipeline.stream()
         self.smoother = pipeline.smoother
         self.prev: int | None = None
@@ -80,7 +81,8 @@ class PieceSource:
             name = str(cue.value)       # a declared system, resolved at load: no import here
             if name not in self.systems:
                 raise InputError("cue", "system", f"{name!r} is not among the show's systems")
-            self.stream.set_system(self.systems[name], self.params if name == self.own_system else None)
+            self.stream.set_system(self.systems[name], self.params if name == self.own_system else None,
+                                   derive_skip=self.derive_skip)
         else:
             raise InputError("cue", cue.name, "not a stream cue")
 

@@ -138,9 +138,10 @@ def parse_mapped(text: str) -> tuple[str, float | str | None]:
     return word, arg
 
 
-def attractor_extent(system: System, params: Mapping[str, float], step: float, transient: int, skip: int) -> float:
-    """max - min of the first coordinate over EXTENT_POINTS sampled points of the attractor."""
-    sampling = Sampling(system, params, step, transient, skip)
+def attractor_extent(system: System, params: Mapping[str, float], step: float, transient: int,
+                     skip: int | None) -> float:
+    """max - min of the first coordinate over EXTENT_POINTS sampled points of the attractor (skip None: 8)."""
+    sampling = Sampling(system, params, step, transient, 8 if skip is None else skip)
     points, _ = sampling.points(sampling.start(system.x0), EXTENT_POINTS)
     first = points[:, 0]
     return float(np.ptp(first)) if np.isfinite(first).all() else 0.0
