@@ -5,13 +5,14 @@ The control loop queues each tick's `SafeSetpoint` (it never blocks on the wire)
 is the only road to the bus. The worker is the last layer before the wire, and holds two rules:
 
 - No jump: no goal written to a servo differs from the previous goal written to it by more than its max
-  speed x the time since that write (capped at CATCH_UP_PERIODS control periods), plus one tick of rounding.
-  A worker that fell behind (a slow read, a stalled bus) walks the queued setpoints in order, as far as that
-  bound reaches (a lag of a tick or two is made up), stepping part of the way along the segment to the next
-  one (`SafeSetpoint.toward`): every goal lies on the path of consecutive gated setpoints, which the servos
-  sweep anyway. More than MAX_LAG_TICKS behind, the oldest queued setpoints are cut and the goal steps
-  straight toward the next one kept, still within the bound: a lag at full speed could never be made up,
-  and a stop must not wait behind it. A "goals" command is a reset (arming, torque off), written as given.
+  speed x the time since that write, capped at CATCH_UP_PERIODS control periods (so goals the bus delivers
+  in one burst after a stall are still one period apart each), plus one tick of rounding. A worker that
+  fell behind (a slow read, a stalled bus) walks the queued setpoints in order, as far as that bound
+  reaches, stepping part of the way along the segment to the next one (`SafeSetpoint.toward`): every goal
+  lies on the path of consecutive gated setpoints, which the servos sweep anyway. More than MAX_LAG_TICKS
+  behind, the oldest queued setpoints are cut and the goal steps straight toward the next one kept, still
+  within the bound: a lag at full speed could never be made up, and a stop must not wait behind it. A
+  "goals" command is a reset (arming, torque off), written as given.
 - Writes first: one SYNC_WRITE per tick (no reply); a state read every `state_every` ticks is one quick
   attempt (`Bus.read_state(timeout_ms=...)`, about one period), never retried in the tick and never
   waited for while the line settles after a failure: a lost or corrupt reply is skipped and the read tried
@@ -38,8 +39,8 @@ from chaoperform.figure.gate import SafeSetpoint
 
 PATH_SECONDS = 2.0      # queued setpoints kept while behind (the runtime stops a show long before)
 SPEED_TOLERANCE = 1e-6  # relative: a setpoint the gate let through at exactly max speed is not cut short
-CATCH_UP_PERIODS = 3     # a worker behind by a tick or two catches up (still within max speed x elapsed)
-MAX_LAG_TICKS = 2        # queued setpoints the worker may be behind; older ones are cut (stop latency stays bounded)
+CATCH_UP_PERIODS = 1     # per write at most one period of motion: a burst the bus delivers at once never jumps
+MAX_LAG_TICKS = 1        # queued setpoints the worker may be behind; older ones are cut (stop latency stays bounded)
 
 
 @dataclass(frozen=True)
