@@ -23,18 +23,10 @@ from chaoperform.live.piece import pipeline_spec
 from chaoperform.pipeline import Pipeline
 from chaoperform.show import load_show
 from tests.conftest import REPO
+from tests.test_show_files import GOOD
 
 PIECE = REPO / "shows" / "pieces" / "port_de_bras.poses.json"
-SHOW = """
-[show]
-figure = "marionette"
-duration = 5
-[pieces.pdb]
-source = "{piece}"
-keyframes = "all"
-[variation]
-{variation}
-"""
+SHOW = GOOD + "[variation]\n{variation}\n"
 
 
 def _show(tmp_path, variation: str):
