@@ -17,10 +17,15 @@ skip 27; from 112 keyframes on: 8), so short pieces vary as visibly as long ones
 Every run prints the variation's first divergence from the original and its share of postures in
 their original position.
 
+--phrase-length K (or short, long) chooses the system instead of --system: the one whose measured mean
+run of the original's order, after the first divergence, is nearest K keyframes (Lorenz 2.4,
+Rössler 5.8; docs/variations.md).
+
 Examples:
   chaoperform vary data/cmu_salsa/60_02_scaled.bvh --out salsa.json --bvh salsa_variation.bvh
   chaoperform vary shows/pieces/port_de_bras.poses.json --faithful-for 3 --length 48 --out v.json
   chaoperform vary piece.bvh --system rossler --perturb 0.001,0,0 --skip 12 --out v.json
+  chaoperform vary shows/pieces/hexapod_walk.poses.json --phrase-length long --out v.json
 """
 
 from __future__ import annotations
@@ -190,7 +195,8 @@ def run(args: argparse.Namespace) -> int:
             played = corpus_render(motion, record) if record.smoothing is not None else render(motion, record)
             outputs.write("--bvh", lambda path: write_bvh(played, path))
     asked = f" (asked {parameters.faithful_for:g})" if parameters.faithful_for is not None else ""
-    print(f"{args.out}: {length} postures from {pipeline.n} keyframes, {args.system} "
+    chosen = f" for phrase length {args.phrase_length}" if args.phrase_length is not None else ""
+    print(f"{args.out}: {length} postures from {pipeline.n} keyframes, {args.system}{chosen} "
           f"(λ = {parameters.lyapunov:.3f}), skip {pipeline.skip}{' (derived)' if pipeline.skip_derived else ''}, "
           f"perturbation {shown(parameters.perturbation)}; first divergence from the original "
           f"{kept['first_divergence']}{asked}, same position {kept['same_position']:.3f}, 2-gram {kept['2-gram']:.3f}, "
