@@ -5,6 +5,7 @@ from __future__ import annotations
 import json
 from pathlib import Path
 
+import numpy as np
 import pytest
 
 from chaoperform.cli import main
@@ -66,8 +67,14 @@ def test_check_bad_input_is_one_line(tmp_path, capsys):
 def test_check_smoothed_record_plays_stored_postures_and_skips_discarded(tmp_path, capsys, monkeypatch):
     monkeypatch.setenv("CHAOPERFORM_CACHE", str(tmp_path / "cache"))
     varied, smoothed = tmp_path / "v.json", tmp_path / "s.json"
-    assert main(["vary", str(SALSA), "--out", str(varied), "--perturb", "0.1"]) == 0
-    assert main(["smooth", str(varied), "--corpus", str(DATA), "--out", str(smoothed)]) == 0
+    assert main(["vary", str(SALSA), "--out", str(varied), "--keyframes", "4"]) == 0
+    # the keyframes in a seeded random order: the calibrated legality accepts most moves of a Lorenz variation
+    # of these takes, so jumps to bridge are made on purpose
+    raw = json.loads(varied.read_text())
+    order = np.random.default_rng(1).permutation(len(raw["source"]["keyframe_frames"]))
+    raw["postures"] = [{"source_index": int(i), "cell": int(i)} for i in order]
+    varied.write_text(json.dumps(raw))
+    assert main(["smooth", str(varied), "--corpus", str(DATA), "--method", "jointwise", "--out", str(smoothed)]) == 0
     capsys.readouterr()
     record = json.loads(smoothed.read_text())
     inserted = [i for i, p in enumerate(record["postures"]) if p.get("inserted")]
