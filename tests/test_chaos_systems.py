@@ -13,7 +13,14 @@ from chaoperform.chaos.lyapunov import largest_lyapunov
 from chaoperform.chaos.partition import AttractorPartition
 from chaoperform.chaos.stream import VariationStream
 from chaoperform.chaos.systems import System, get_system, register_system, system_names
+from chaoperform.chaos.systems import base as systems_base
 from chaoperform.errors import InputError
+
+
+@pytest.fixture(autouse=True)
+def _registry_restored(monkeypatch):
+    """Systems a test registers are gone after it (shows declare every registered system by default)."""
+    monkeypatch.setattr(systems_base, "_REGISTRY", dict(systems_base._REGISTRY))
 
 
 def thomas(x, p):
