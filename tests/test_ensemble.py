@@ -243,3 +243,18 @@ backend = "sim"
     assert stop["source"].startswith("conductor lost") and stop["t"] > hold["t"]
     assert any(r.get("event") == "safe_state" for r in records), out
     assert node.returncode in (3, 4), out
+
+
+def test_a_session_that_cannot_open_is_one_line(tmp_path):
+    from chaoperform.ensemble.transport import config
+
+    bad = tmp_path / "node.json5"
+    bad.write_text("{ not json")
+    endpoint = f"tcp/127.0.0.1:{free_tcp_port()}"
+    with zenoh.open(config(listen=[endpoint])):          # the port is taken
+        for command in (["node", "--name", "a", "--connect", endpoint, "--zenoh-config", str(bad)],
+                        ["conduct", str(TRIO), "--listen", endpoint, "--no-osc"]):
+            proc = subprocess.run([sys.executable, "-m", "chaoperform", *command], capture_output=True, text=True,
+                                  timeout=120)
+            assert proc.returncode == 2, proc.stderr
+            assert len(proc.stderr.strip().splitlines()) == 1 and "Traceback" not in proc.stderr

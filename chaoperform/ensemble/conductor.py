@@ -23,7 +23,7 @@ from typing import Any
 
 from chaoperform.ensemble.clock import serve_clock
 from chaoperform.ensemble.spec import Ensemble
-from chaoperform.ensemble.transport import config, decode, encode, keys
+from chaoperform.ensemble.transport import config, decode, encode, keys, open_session
 from chaoperform.live.cues.base import Cue, CueBoard
 from chaoperform.live.cues.osc import PREFIX, CueDispatcher
 from chaoperform.live.outcome import ExitCode
@@ -146,8 +146,8 @@ class Conductor:
                            dispatcher=lambda board, rules, status: FigureDispatcher(board, rules, status, figures))
             osc.status = self.status_message
         console = self._open_console(self.console) if self.console is not None else None
-        session = zenoh.open(config(listen=self.listen, connect=self.connect, multicast=self.spec.multicast,
-                                    lease_ms=self.spec.lease_ms, extra=self._security()))
+        session = open_session(config(listen=self.listen, connect=self.connect, multicast=self.spec.multicast,
+                                      lease_ms=self.spec.lease_ms, extra=self._security()), self.listen)
         declared: list[Any] = []
         previous = self._install_signals()
         try:

@@ -21,7 +21,7 @@ from chaoperform.ensemble.clock import ClockEstimate
 from chaoperform.ensemble.spec import Ensemble, Part, load_ensemble
 from chaoperform.chaos.stream import VariationStream
 from chaoperform.ensemble.timing import DivergingStream, ShowClockDriver, ShowStart, divergent_kick
-from chaoperform.ensemble.transport import ShowKeys, config, decode, encode, keys
+from chaoperform.ensemble.transport import ShowKeys, config, decode, encode, keys, open_session
 from chaoperform.console.servos import number, servo_rows
 from chaoperform.errors import InputError
 from chaoperform.live.cues.base import Cue, CueBoard
@@ -313,11 +313,9 @@ def run_node(name: str, *, listen: tuple[str, ...] = (), connect: tuple[str, ...
              zenoh_config: Path | None = None, show_key: str | None = None, hardware: Hardware = Hardware(),
              wait_s: float | None = None, log: Path | None = None, announce=print) -> int:
     """Wait for a part, perform it, return the exit code."""
-    import zenoh
-
     from chaoperform.live.outcome import ExitCode
 
-    session = zenoh.open(config(listen=listen, connect=connect, file=zenoh_config))
+    session = open_session(config(listen=listen, connect=connect, file=zenoh_config), listen or connect)
     desk = PartDesk(name, show_key)
     offers = session.declare_queryable(f"chaoperform/*/node/{name}/part", desk.answer)
     try:

@@ -20,6 +20,8 @@ from dataclasses import dataclass
 from pathlib import Path
 from typing import Any
 
+from chaoperform.errors import InputError
+
 ROOT = "chaoperform"
 
 
@@ -77,7 +79,10 @@ def config(*, listen: Sequence[str] = (), connect: Sequence[str] = (), multicast
     """
     import zenoh
 
-    cfg = zenoh.Config.from_file(str(file)) if file is not None else zenoh.Config()
+    try:
+        cfg = zenoh.Config.from_file(str(file)) if file is not None else zenoh.Config()
+    except zenoh.ZError as err:
+        raise InputError(file, None, f"not a Zenoh configuration ({_first_line(err)})") from None
     settings: dict[str, Any] = {
         "mode": "peer",
         "scouting/multicast/enabled": multicast,
@@ -92,6 +97,24 @@ def config(*, listen: Sequence[str] = (), connect: Sequence[str] = (), multicast
     for key, value in settings.items():
         cfg.insert_json5(key, json.dumps(value))
     return cfg
+
+
+def open_session(cfg, endpoints: Sequence[str]):
+    """zenoh.open, with a session that cannot start (an endpoint in use, a bad certificate) as one line."""
+    import zenoh
+
+    try:
+        return zenoh.open(cfg)
+    except zenoh.ZError as err:
+        raise InputError("--listen" if endpoints else "--connect", None,
+                         f"cannot open the Zenoh session on {', '.join(endpoints) or 'the given endpoints'} "
+                         f"({_first_line(err)})") from None
+
+
+def _first_line(err: Exception) -> str:
+    """A Zenoh error on one line, without the Rust source location it carries."""
+    text = " ".join(part.strip(" |=") for part in str(err).splitlines() if part.strip(" |="))
+    return text.split(" at /")[0][:200]
 
 
 def encode(data: dict[str, Any]) -> bytes:
