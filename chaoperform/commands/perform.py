@@ -50,13 +50,18 @@ def configure(parser: argparse.ArgumentParser) -> None:
     parser.epilog = EXIT_CODES_HELP
     parser.add_argument("show", help="show file, e.g. shows/demo.toml")
     add_overrides(parser)
-    parser.add_argument("--duration", type=_duration, metavar="SECONDS",
-                        help="stop (safely) after this many seconds; 'endless' runs until stopped")
+    add_show_options(parser, "stop (safely) after this many seconds; 'endless' runs until stopped",
+                     "serve the operator console in the browser")
+
+
+def add_show_options(parser: argparse.ArgumentParser, duration: str, console: str) -> None:
+    """--duration, --osc-port, --no-osc and --console, as perform and conduct take them."""
+    parser.add_argument("--duration", type=_duration, metavar="SECONDS", help=duration)
     parser.add_argument("--osc-port", type=bounds.PORT.option, metavar="PORT",
                         help="UDP port for OSC cues (0 = any free port)")
     parser.add_argument("--no-osc", action="store_true", help="do not listen for OSC cues")
     parser.add_argument("--console", nargs="?", const=DEFAULT_CONSOLE, type=_console_address, metavar="HOST:PORT",
-                        help=f"serve the operator console in the browser (default {DEFAULT_CONSOLE}; port 0 = any free)")
+                        help=f"{console} (default {DEFAULT_CONSOLE}; port 0 = any free)")
 
 
 def add_overrides(parser: argparse.ArgumentParser) -> None:
