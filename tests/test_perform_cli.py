@@ -114,7 +114,9 @@ def test_bus_fault_mid_show_takes_the_stop_path(tmp_path):
     # whichever notices first: the monitor (no fresh status from servo 7) or the bus worker (reads time out)
     stop = next(r for r in records if r.get("event") == "stop_requested")
     assert stop["reason"].startswith(("fault: BusTimeout", "monitor: no servo status"))
-    assert any(r.get("event") == "bus_fault" for r in records) and proc.returncode == ExitCode.PROTECTIVE, out
+    if stop["reason"].startswith("fault"):
+        assert any(r.get("event") == "bus_fault" for r in records)
+    assert proc.returncode == ExitCode.PROTECTIVE, out
     assert any(r.get("event") == "safe_state" for r in records)
     # the emulator saw the figure brought to its safe pose after the fault (sync writes need no reply)
     events = [json.loads(line) for line in record.read_text().splitlines()]
