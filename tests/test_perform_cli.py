@@ -124,7 +124,13 @@ def test_bus_fault_mid_show_takes_the_stop_path(tmp_path):
     last = {w["id"]: w["value"] for w in goals[-1]["writes"]}
     safe = figure.to_ticks(figure.safe_pose)
     assert max(abs(last[int(s.id)] - int(t)) for s, t in zip(figure.servos, safe)) <= 2
-    assert "FAULT" in out or "fault" in out
+    assert "FAULT" in out or "fault" in out or "no servo status" in out
+    # torque off reached every servo but the silent one (which the read-back cannot confirm), as the summary says
+    summary = next(r for r in records if r["type"] == "summary")
+    torque_off = {str(s.id) for s in figure.servos if s.on_stop == "torque_off"}
+    assert summary["final_state"]["7"] == "not confirmed"
+    assert all(summary["final_state"][i] == "torque off" for i in torque_off - {"7"}), summary["final_state"]
+    assert "may still hold torque" in summary["final_note"]
 
 
 def test_record_backend_wraps_the_figures_own_bus():

@@ -92,12 +92,22 @@ class SdkBus(Bus):
         return self._owner.call(scan_all, timeout_s=budget)
 
     def set_torque(self, ids: Iterable[int], enabled: bool) -> None:
-        """Torque on first makes the goal the present position, so no servo jumps to a stale goal."""
+        """Torque on first makes the goal the present position, so no servo jumps to a stale goal. Torque off
+        is tried on every servo even when one fails (a silent servo must not keep the rest torqued); the
+        first failure is raised after."""
         def torque() -> None:
+            failure: BusError | None = None
             for servo_id in map(int, ids):
-                if enabled:
-                    self._hold_position(servo_id)
-                self._write_torque(servo_id, enabled)
+                try:
+                    if enabled:
+                        self._hold_position(servo_id)
+                    self._write_torque(servo_id, enabled)
+                except (BusTimeout, CorruptReply, HardwareError, CommandRejected) as err:
+                    if enabled:
+                        raise
+                    failure = failure or err
+            if failure is not None:
+                raise failure
         self._call(torque)
 
     def write_goals(self, goals: Mapping[int, int]) -> None:
