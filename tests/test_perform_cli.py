@@ -16,7 +16,7 @@ import pytest
 from chaoperform.buses.emulators.pty import Fault
 from tests.conftest import REPO
 from chaoperform.live.outcome import ExitCode
-from tests.test_perform_e2e import event_time, log_records, patience, wait_for
+from tests.test_perform_e2e import log_records, patience, show_started
 
 ENV = {**os.environ, "PYTHONUNBUFFERED": "1"}
 
@@ -34,7 +34,7 @@ def sigterm_show(tmp_path_factory):
     proc = start("perform", "shows/demo.toml", "--duration", "endless", "--no-osc", "--log", str(log),
                  "--preview", str(tmp / "demo.png"))
     try:
-        wait_for(lambda: event_time(log_records(log), "run") is not None, 40, "the show to start")
+        show_started(log, proc)
         time.sleep(3.0)
         proc.send_signal(signal.SIGTERM)
         out, _ = proc.communicate(timeout=40 * patience())
@@ -102,7 +102,7 @@ def test_bus_fault_mid_show_takes_the_stop_path(tmp_path):
         proc = start("perform", "shows/demo.toml", "--backend", "dynamixel", "--port", emulator.port, "--no-osc",
                      "--duration", "30", "--no-preview", "--log", str(log))
         try:
-            wait_for(lambda: event_time(log_records(log), "run") is not None, 40, "the show to start")
+            show_started(log, proc)
             time.sleep(1.0)
             emulator.inject(Fault("drop", 7))          # servo 7 stops answering: its state reads time out
             out, _ = proc.communicate(timeout=40 * patience())

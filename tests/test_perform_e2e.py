@@ -48,6 +48,14 @@ def wait_for(predicate, timeout: float, what: str):
     raise AssertionError(f"timed out waiting for {what}")
 
 
+def show_started(log, proc: subprocess.Popen) -> None:
+    """Until the show's run phase is logged; a perform that exits first fails with its output."""
+    wait_for(lambda: proc.poll() is not None or event_time(log_records(log), "run") is not None, 60, "the show to start")
+    if proc.poll() is not None:
+        out, err = proc.communicate()
+        raise AssertionError(f"perform exited ({proc.returncode}) before the show started:\n{out}{err or ''}")
+
+
 def log_records(path) -> list[dict]:
     return read_records(path)
 
@@ -85,7 +93,7 @@ def performance(tmp_path_factory):
             cwd=REPO, stdout=subprocess.PIPE, stderr=subprocess.STDOUT, text=True,
             env={**os.environ, "PYTHONUNBUFFERED": "1"})
         try:
-            wait_for(lambda: event_time(log_records(show_log), "run") is not None, 40, "the show to start")
+            show_started(show_log, proc)
             client = SimpleUDPClient("127.0.0.1", osc_port)
 
             def send(address: str, *args) -> None:

@@ -30,7 +30,7 @@ from chaoperform.live.log import ShowLog, read_records
 from chaoperform.live.outcome import ExitCode
 from tests.conftest import REPO
 from tests.stage import assert_safe_motion, goal_writes, report, tick_limits
-from tests.test_perform_e2e import event_time, patience, wait_for
+from tests.test_perform_e2e import patience, show_started, wait_for
 
 ENV = {**os.environ, "PYTHONUNBUFFERED": "1"}
 OUTSIDE_TICKS = 600
@@ -85,10 +85,6 @@ def finish(proc: subprocess.Popen, timeout: float = 60.0) -> tuple[str, str]:
             proc.communicate()
 
 
-def started(log: Path) -> None:
-    wait_for(lambda: event_time(read_records(log), "run") is not None, 60, "the show to start")
-
-
 def performing(log: Path, proc: subprocess.Popen, setpoints: int = 100) -> None:
     """Until `setpoints` ticks of the run phase are logged (or the show ended: its checks then tell why)."""
     wait_for(lambda: proc.poll() is not None or sum(r["type"] == "setpoint" and r["phase"] == "run"
@@ -105,7 +101,7 @@ def run_case(stage: Stage, tmp: Path, *, duration: float = 6.0, start: np.ndarra
     with emulator:
         proc = perform(stage, emulator.port, log, duration)
         try:
-            started(log)
+            show_started(log, proc)
             if during is not None:
                 during(emulator, log, proc)
         finally:
@@ -201,7 +197,7 @@ def test_emulator_killed_mid_show(kind, tmp_path):
         assert port.startswith("/dev/"), port + emulator.stderr.read()
         proc = perform(stage, port, log, 60.0)
         try:
-            started(log)
+            show_started(log, proc)
             performing(log, proc)
             emulator.send_signal(signal.SIGKILL)
             emulator.wait(timeout=10 * patience())
