@@ -23,6 +23,15 @@ class BusTimeout(BusError):
     """A servo did not answer within the timeout."""
 
 
+class PartialState(BusTimeout):
+    """A state read that some servos answered and some did not: `states` holds those that did."""
+
+    def __init__(self, message: str, states: dict[int, "ServoState"], missing: list[int]) -> None:
+        super().__init__(message)
+        self.states = states
+        self.missing = missing
+
+
 class CorruptReply(BusError):
     """A reply had a bad checksum/CRC, wrong length, wrong id or an unparseable header."""
 

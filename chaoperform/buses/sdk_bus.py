@@ -34,6 +34,15 @@ SCAN_PASSES = 2
 SETTLE_MS = 50.0
 
 
+class PartialReplies(BusTimeout):
+    """A multi-reply request some servos did not answer: `replies` holds the raw replies that came."""
+
+    def __init__(self, message: str, replies: dict[int, Any], missing: list[int]) -> None:
+        super().__init__(message)
+        self.replies = replies
+        self.missing = missing
+
+
 class SdkBus(Bus):
     sdk: ModuleType
     port_class: type[CheckedPort]
@@ -266,15 +275,23 @@ class SdkBus(Bus):
     def _collect(self, request: Callable[[], int], ids: list[int], length: int, what: str) -> dict[int, Any]:
         """Send a multi-reply request (SDK result code), then take one status packet per id in order, each
         checked whole by `_unpack` (the SDK's own receive path drops the error byte). Missing servos ->
-        BusTimeout naming them."""
+        BusTimeout naming them. In a quick read (a show's) a corrupt reply is lost, not the whole request,
+        and missing servos give PartialReplies (a BusTimeout) with the replies that came."""
         def exchange() -> dict[int, Any]:
             self._check(request(), what)
             replies: dict[int, Any] = {}
             pending = list(ids)
-            while pending:
+            corrupt.clear()
+            for _ in range(2 * len(ids)):         # each receive takes one packet (or times out)
+                if not pending:
+                    break
                 rx, result = self._receive()
                 if result == self.sdk.COMM_RX_TIMEOUT:
                     break
+                if result == self.sdk.COMM_RX_CORRUPT and self._quick:   # a show's read: that reply is lost,
+                    self._failed()                                       # the others may still follow
+                    corrupt.append(result)
+                    continue
                 self._check(result, what)
                 servo_id = self._reply_id(rx)
                 if servo_id not in pending:
@@ -283,9 +300,15 @@ class SdkBus(Bus):
                 replies[servo_id] = self._unpack(rx, servo_id, length, f"servo {servo_id} state")
             return replies
 
+        corrupt: list[int] = []
         replies = self._sdk(exchange)
         missing = [i for i in ids if i not in replies]
         if missing:
             self._failed()
-            raise BusTimeout(f"{what}: servo(s) {missing} did not answer within {self._port.timeout_ms:g} ms")
+            if not replies and corrupt:
+                raise CorruptReply(f"{what}: incomplete reply or bad checksum/CRC")
+            if not (self._quick and replies):
+                raise BusTimeout(f"{what}: servo(s) {missing} did not answer within {self._port.timeout_ms:g} ms")
+            raise PartialReplies(f"{what}: servo(s) {missing} did not answer within {self._port.timeout_ms:g} ms",
+                                 replies, missing)
         return replies

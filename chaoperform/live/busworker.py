@@ -33,8 +33,8 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from chaoperform.buses.base import (Bus, BusError, BusTimeout, CorruptReply, HardwareError, LineSettling, PortLost,
-                                    ServoState)
+from chaoperform.buses.base import (Bus, BusError, BusTimeout, CorruptReply, HardwareError, LineSettling, PartialState,
+                                    PortLost, ServoState)
 from chaoperform.figure.gate import SafeSetpoint
 
 PATH_SECONDS = 2.0      # queued setpoints kept while behind (the runtime stops a show long before)
@@ -74,7 +74,9 @@ class BusWorker:
         self._last_sent = 0.0
         self._stepping = False                   # the last write was a step of the show (not a reset)
         self.states: dict[int, ServoState] = {}
-        self.states_time = 0.0
+        self.states_time = 0.0                   # when the last state (of any servo) came
+        self.state_times: dict[int, float] = {}  # per servo, when it last answered
+        self.oldest_state_time = 0.0             # when the servo heard longest ago last answered
         self.torque: dict[int, bool] | None = None   # the last "read_torque" command's answer
         self.fault: BusError | None = None
         self.errors = 0          # bus errors seen (retried or not)
@@ -228,6 +230,11 @@ class BusWorker:
             self._read(self.read_timeout_ms)
         except LineSettling:
             return False
+        except PartialState as partial:          # the servos that answered are fresh all the same
+            self.take_states(partial.states)
+            self.errors += 1
+            self.read_failures += 1
+            return False
         except (BusTimeout, CorruptReply):
             self.errors += 1
             self.read_failures += 1
@@ -235,6 +242,13 @@ class BusWorker:
         return True
 
     def _read(self, timeout_ms: float | None = None) -> None:
-        states = self.bus.read_state(self.ids, timeout_ms=timeout_ms)
-        self.states = states
-        self.states_time = time.perf_counter()
+        self.take_states(self.bus.read_state(self.ids, timeout_ms=timeout_ms))
+
+    def take_states(self, states: dict[int, ServoState]) -> None:
+        """New states (of all servos, or of those that answered): `states_time` says something came,
+        `oldest_state_time` when the stalest servo was last heard (the runtime's status watch)."""
+        now = time.perf_counter()
+        self.states = {**self.states, **states}
+        self.state_times.update(dict.fromkeys(states, now))
+        self.states_time = now
+        self.oldest_state_time = min((self.state_times.get(i, 0.0) for i in self.ids), default=now)

@@ -409,7 +409,7 @@ class Runtime:
             self._event("bus_fault", error=self.fault)
             self._request_stop(StopKind.PROTECTIVE, f"fault: {self.fault}")
         if self.phase in ("soft_start", "run"):
-            silent = time.perf_counter() - max(w.states_time, self._phase_wall)
+            silent = time.perf_counter() - max(w.oldest_state_time, self._phase_wall)   # the stalest servo
             if silent > self.status_timeout and not self.board.stop_requested:
                 self._event("monitor", level="stop", reasons=[f"no servo status for {silent:.2f} s"])
                 self._request_stop(StopKind.PROTECTIVE, f"monitor: no servo status for {silent:.2f} s")
@@ -473,7 +473,7 @@ class Runtime:
     # --- helpers -----------------------------------------------------------------------------------
     def _read_present(self) -> np.ndarray:
         states = self.bus.read_state(self.ids)
-        self.worker.states, self.worker.states_time = states, time.perf_counter()
+        self.worker.take_states(states)
         return self._present_from_states()
 
     def _present_from_states(self) -> np.ndarray:

@@ -26,12 +26,13 @@ from collections.abc import Iterable, Mapping
 
 import dynamixel_sdk as dxl
 
-from chaoperform.buses.base import DEFAULT_BAUD, BusTimeout, CommandRejected, HardwareError, ServoInfo, ServoState
+from chaoperform.buses.base import (DEFAULT_BAUD, BusTimeout, CommandRejected, HardwareError, PartialState, ServoInfo,
+                                    ServoState)
 from chaoperform.buses.control_table import ModelSpec
 from chaoperform.buses.dynamixel import models
 from chaoperform.buses.dynamixel.codec import CODES, ERR_ALERT
 from chaoperform.buses.protection import Protection
-from chaoperform.buses.sdk_bus import SETTLE_MS, SdkBus
+from chaoperform.buses.sdk_bus import SETTLE_MS, PartialReplies, SdkBus
 from chaoperform.buses.serial_port import DEFAULT_TIMEOUT_MS, CheckedPort
 from chaoperform.errors import InputError
 
@@ -243,21 +244,39 @@ class DynamixelBus(SdkBus):
         return clamped
 
     def _read_state(self, ids: list[int]) -> dict[int, ServoState]:
+        """The state of every servo in `ids`; PartialState (with the servos that did answer) when some did not."""
         if not ids:
             return {}
-        if self.wide:
-            replies = self._retry(lambda: self._sync_read(self._state_start, self._state_len, ids))
-        elif all(self._model(i).name in self.table.extra["bulk_read_models"] for i in ids):
-            replies = self._retry(lambda: self._bulk_read_1(ids))
-        else:   # AX servos: no sync or bulk read on Protocol 1.0, a READ each
-            replies = {i: self._read_block(i, self._state_start, self._state_len, f"servo {i} state") for i in ids}
+        try:
+            if self.wide:
+                replies = self._retry(lambda: self._sync_read(self._state_start, self._state_len, ids))
+            elif all(self._model(i).name in self.table.extra["bulk_read_models"] for i in ids):
+                replies = self._retry(lambda: self._bulk_read_1(ids))
+            else:   # AX servos: no sync or bulk read on Protocol 1.0, a READ each
+                replies = {i: self._read_block(i, self._state_start, self._state_len, f"servo {i} state")
+                           for i in ids}
+        except PartialReplies as partial:
+            answered = [i for i in ids if i in partial.replies]
+            raise PartialState(str(partial), self._states(answered, partial.replies, poll=False),
+                               partial.missing) from None
+        return self._states(ids, replies)
+
+    def _states(self, ids: list[int], replies: dict[int, tuple[int, bytes]], poll: bool = True
+                ) -> dict[int, ServoState]:
+        """Decode state replies, track hardware errors (a rejected command raises CommandRejected). `poll`:
+        READ Hardware Error Status where needed (not after a partial read: the line must settle first; the
+        alert bit stays set until the next full read polls it)."""
+        if not ids:
+            return {}
         now = time.monotonic()
         polled = ids[self._poll % len(ids)]
-        self._poll += 1
+        self._poll += poll
         for servo_id, (error, _) in replies.items():
             hardware = self._hardware_bits(error)
             if not self.wide:                          # 1.0: the error byte holds the fault bits themselves
                 self.hardware_errors[servo_id] = hardware
+            elif not poll:
+                pass
             elif servo_id == polled or (hardware and not self.hardware_errors.get(servo_id)):
                 self.hardware_errors[servo_id] = self._read_hardware_error(servo_id)
             elif not hardware:                         # no alert bit: Hardware Error Status is 0

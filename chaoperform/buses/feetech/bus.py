@@ -25,11 +25,11 @@ from contextlib import contextmanager
 import scservo_sdk as scs
 from scservo_sdk import scservo_def
 
-from chaoperform.buses.base import DEFAULT_BAUD, CommandRejected, HardwareError, ServoInfo, ServoState
+from chaoperform.buses.base import DEFAULT_BAUD, CommandRejected, HardwareError, PartialState, ServoInfo, ServoState
 from chaoperform.buses.feetech import codec, models
 from chaoperform.buses.feetech.codec import Instruction, Packet
 from chaoperform.buses.protection import Protection
-from chaoperform.buses.sdk_bus import SdkBus
+from chaoperform.buses.sdk_bus import PartialReplies, SdkBus
 from chaoperform.buses.serial_port import CheckedPort
 from chaoperform.errors import InputError
 
@@ -168,7 +168,11 @@ class FeetechBus(SdkBus):
 
     def _read_state(self, ids: list[int]) -> dict[int, ServoState]:
         """Position, load, voltage, temperature and the Status fault bits (also those of the error byte)."""
-        replies = self._retry(lambda: self._sync_read(self._state_start, self._state_len, ids))
+        try:
+            replies = self._retry(lambda: self._sync_read(self._state_start, self._state_len, ids))
+        except PartialReplies as partial:
+            raise PartialState(str(partial), {i: self._state(i, partial.replies[i]) for i in ids
+                                              if i in partial.replies}, partial.missing) from None
         return {i: self._state(i, replies[i]) for i in ids}
 
     def _make_packets(self) -> object:
