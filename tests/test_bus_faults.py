@@ -181,3 +181,34 @@ def test_quick_reads_are_single_attempts():
             bus.read_state([1], timeout_ms=20.0)
         reads = [e for e in emu.events if e.get("instruction") == "SYNC_READ"]
     assert len(reads) == 1
+
+
+@pytest.mark.parametrize("fault", ["drop", "corrupt"])
+@pytest.mark.parametrize("kind", sorted(FIGURES))
+def test_a_quick_read_keeps_the_servos_that_answered(kind, fault):
+    """One servo's reply lost or corrupt: the others' states still come (PartialState), and the worker's status
+    watch (oldest_state_time) stays with the silent servo."""
+    from chaoperform.buses.base import PartialState
+    from chaoperform.live.busworker import BusWorker
+
+    figure = load_figure(FIGURES[kind])
+    ids = [int(i) for i in figure.ids]
+    with emulator(figure) as emu, open_bus(kind, figure, emu.port, None) as bus:
+        worker = BusWorker(bus, figure)
+        worker.take_states(bus.read_state(ids))
+        heard = worker.oldest_state_time
+        emu.inject(Fault(fault, ids[2], 1.0))
+        partial = None
+        for _ in range(200):                 # a read may be skipped while the line settles after a failure
+            try:
+                bus.read_state(ids, timeout_ms=20.0)
+            except PartialState as found:
+                partial = found
+                break
+            except LineSettling:
+                time.sleep(0.01)
+        assert partial is not None, "no partial read"
+        assert partial.missing == [ids[2]] and set(partial.states) == set(ids) - {ids[2]}
+        worker.take_states(partial.states)
+        assert worker.states_time > heard and worker.oldest_state_time == heard
+        assert worker.state_times[ids[3]] > worker.state_times[ids[2]]
