@@ -35,8 +35,9 @@ def test_vary_options_and_the_show_describe_the_same_pipeline():
     show = load_show(SHOWS / "demo.toml")
     piece = show.pieces["port_de_bras"]
     live = Pipeline(replace(pipeline_spec(piece, show.variation), smoothing=None))
-    cli = Pipeline(vary.pipeline_spec(vary_args(str(piece.source), "--keyframes", piece.keyframes, "--skip",
-                                                str(show.variation.skip), "--perturb", str(live.perturbation))))
+    skip = [] if show.variation.skip is None else ["--skip", str(show.variation.skip)]   # None: both derive it
+    cli = Pipeline(vary.pipeline_spec(vary_args(str(piece.source), "--keyframes", piece.keyframes, *skip,
+                                                "--perturb", str(live.perturbation))))
     assert np.array_equal(live.frames, cli.frames) and live.period_s == cli.period_s
     assert np.array_equal(live.partition.generators, cli.partition.generators)
     assert np.array_equal(live.stream().take(40), cli.stream().take(40))

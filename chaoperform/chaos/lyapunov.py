@@ -63,6 +63,9 @@ def log_growth(sampling: Sampling, x: list[float], direction: np.ndarray, steps:
         k = min(renormalise_every, steps)
         x, y = sampling.advance(x, k), sampling.advance(y, k)
         gap = math.dist(x, y)
+        if not all(map(math.isfinite, x)):
+            raise InputError("--system", None, f"{sampling.system.name}: the trajectory diverged with --step "
+                             f"{sampling.h:g}; use a smaller --step (or other parameters)")
         if not 0.0 < gap < math.inf:
             raise InputError("--system", None, f"{sampling.system.name}: a displacement of {d0:g} vanished or "
                              "diverged; the Lyapunov exponent cannot be estimated with these parameters")
