@@ -5,6 +5,11 @@ from __future__ import annotations
 from pathlib import Path
 
 import pytest
+from hypothesis import HealthCheck, settings
+
+# A loaded 2-core machine makes any one example slow: no per-example deadline, no too-slow health check
+settings.register_profile("chaoperform", deadline=None, suppress_health_check=[HealthCheck.too_slow])
+settings.load_profile("chaoperform")
 
 REPO = Path(__file__).resolve().parents[1]
 DATA = REPO / "data"
