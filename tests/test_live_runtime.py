@@ -26,7 +26,10 @@ from chaoperform.live.lookahead import Lookahead
 from chaoperform.live.monitor import Monitor
 from chaoperform.live.piece import PieceSource
 from chaoperform.live.outcome import ExitCode
-from chaoperform.live.runtime import START_OUTSIDE_MAX, Runtime, Settings, StartRefused
+from chaoperform.live.phases import Phase
+from chaoperform.live.runtime import Runtime
+from chaoperform.live.settings import Settings
+from chaoperform.live.start import START_OUTSIDE_MAX, StartRefused
 from chaoperform.show import load_show
 from tests.conftest import REPO
 
@@ -81,7 +84,7 @@ def perform(figure, demo, tmp_path, settings: Settings, operator=None, backend: 
     return runtime, summary, bus_log, list(records)
 
 
-def wait_phase(runtime, phase: str, timeout: float = 10.0) -> None:
+def wait_phase(runtime, phase: Phase, timeout: float = 10.0) -> None:
     deadline = time.monotonic() + timeout
     while runtime.phase != phase and time.monotonic() < deadline:
         time.sleep(0.01)
@@ -121,21 +124,24 @@ def test_duration_ends_in_the_safe_state(figure, demo, tmp_path):
 
 def test_stop_rearm_and_final_stop(figure, demo, tmp_path):
     def operator(runtime, board):
-        wait_phase(runtime, "run")
+        wait_phase(runtime, Phase.RUN)
         time.sleep(0.5)
         board.post(Cue("stop", source="osc test"))
-        wait_phase(runtime, "stopped")
+        wait_phase(runtime, Phase.STOPPED)
         board.post(Cue("rearm", source="osc test"))
-        wait_phase(runtime, "run")
+        wait_phase(runtime, Phase.RUN)
         time.sleep(0.3)
         os.kill(os.getpid(), signal.SIGTERM)   # the runtime's own handler: final, no rearm after a signal
-        wait_phase(runtime, "stopped")
+        wait_phase(runtime, Phase.STOPPED)
         board.post(Cue("rearm", source="osc test"))
 
     runtime, summary, bus_log, records = perform(
         figure, demo, tmp_path, Settings(safe_pose_speed=0.6, soft_start_speed=0.6, realtime=False, rearm_window=3.0), operator)
     events = [r["event"] for r in records if r["type"] == "event"]
     assert events.count("soft_start") == 2 and events.count("safe_state") == 2 and "rearm" in events
+    # the announced phases, in the order the transition table allows (rearming is announced as "rearm")
+    stop_sequence = ["soft_start", "run", "braking", "safe_pose", "settle", "releasing", "stopped"]
+    assert [e for e in events if e in set(Phase) or e == "rearm"] == stop_sequence + ["rearm"] + stop_sequence
     assert summary.stop_reason == "signal SIGTERM" and summary.exit_code == ExitCode.STOPPED
     rearms = [r for r in records if r["type"] == "cue" and r["cue"] == "rearm"]
     assert rearms[0]["accepted"] and (len(rearms) == 1 or not rearms[1]["accepted"])
@@ -147,7 +153,7 @@ def test_stop_rearm_and_final_stop(figure, demo, tmp_path):
 
 def test_cues_reach_planner_and_stream(figure, demo, tmp_path):
     def operator(runtime, board):
-        wait_phase(runtime, "run")
+        wait_phase(runtime, Phase.RUN)
         board.post(Cue("tempo", 120.0, "test"))
         board.post(Cue("system", "rossler", "test"))
         board.post(Cue("piece", "nowhere", "test"))

@@ -40,7 +40,7 @@ from chaoperform.live.cues.rules import rules_for
 from chaoperform.live.driver import PieceDriver
 from chaoperform.live.lookahead import Lookahead
 from chaoperform.live.outcome import EXIT_CODES_HELP
-from chaoperform.live.runtime import Settings
+from chaoperform.live.settings import Settings
 from chaoperform.live.session import Session, run_session
 from chaoperform.outputs import check_target
 from chaoperform.show import Show, load_show, variation_errors

@@ -23,7 +23,7 @@ from chaoperform.live.cues.osc import OscInput
 from chaoperform.live.cues.rules import replay_rules
 from chaoperform.live.log import read_log
 from chaoperform.live.replay import ReplayDriver
-from chaoperform.live.runtime import Settings
+from chaoperform.live.settings import Settings
 from chaoperform.live.session import Session, run_session
 from chaoperform.outputs import check_target
 from chaoperform.show import TempoSpec

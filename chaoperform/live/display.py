@@ -15,7 +15,8 @@ from rich.live import Live
 from rich.table import Table
 from rich.text import Text
 
-from chaoperform.live.runtime import Runtime, Summary
+from chaoperform.live.runtime import Runtime
+from chaoperform.live.summary import Summary
 
 LATENESS_WINDOW = 1000      # ticks the live view summarises (cheap enough for a 4 Hz refresh)
 SERVO_COLUMN_WIDTH = 34     # characters per servo in the status grid

@@ -25,7 +25,10 @@ from chaoperform.live.cues.osc import OscInput
 from chaoperform.live.display import LiveStatus, print_summary
 from chaoperform.live.log import ShowLog
 from chaoperform.live.outcome import ExitCode
-from chaoperform.live.runtime import Driver, Runtime, Settings, StartRefused, Summary
+from chaoperform.live.runtime import Driver, Runtime
+from chaoperform.live.settings import Settings
+from chaoperform.live.start import StartRefused
+from chaoperform.live.summary import Summary
 
 
 @dataclass

@@ -1,0 +1,59 @@
+"""Stop requests and the latched stop: who asked (a StopKind), why, and how fast the stop reached the bus.
+
+Every stop goes through the CueBoard's latching stop cue, whoever asks: the operator's key, OSC or MIDI
+cue (StopKind.OPERATOR, the default for a cue this module did not make), a signal, the end of the show,
+or a protective stop from the supervisor, a fault or an ensemble node that lost its conductor. `request`
+remembers the kind of each cue it posts; `latch` turns the board's first stop cue into the stop in force
+when the runtime starts braking.
+"""
+
+from __future__ import annotations
+
+import time
+
+from chaoperform.live.busworker import Written
+from chaoperform.live.cues.base import Cue, CueBoard
+from chaoperform.live.outcome import StopKind
+
+
+class Stops:
+    """The stop requests of one show and the stop in force (reason, kind, whether a re-arm may undo it)."""
+
+    def __init__(self, board: CueBoard, *, rearm_window: float, rate_hz: float) -> None:
+        self.board = board
+        self.rearm_window = rearm_window
+        self.rate_hz = rate_hz
+        self.reason = ""
+        self.kind: StopKind | None = None
+        self.final = False                      # no re-arm: the show exits once stopped
+        self.tick: int | None = None            # the tick the stop sequence began
+        self.wall = 0.0                         # time.perf_counter() when it began
+        self.latency_ticks: float | None = None  # request -> first stop-sequence write, in ticks
+        self._requested_at = 0.0
+        self._kinds: dict[Cue, StopKind] = {}
+
+    def request(self, kind: StopKind, reason: str) -> None:
+        """Ask for a stop (any thread, a signal handler too): the loop brakes on its next tick."""
+        cue = Cue("stop", source=reason)
+        self._kinds[cue] = kind
+        self.board.request_stop(cue)
+
+    def latch(self, tick: int) -> str:
+        """The board's stop becomes the stop in force; returns its reason."""
+        cue = self.board.stop_cue
+        self.reason = cue.source if cue is not None else "stop"
+        self.kind = self._kinds.get(cue, StopKind.OPERATOR) if cue is not None else StopKind.OPERATOR
+        self.final = self.kind.final or self.rearm_window <= 0
+        self.tick = tick
+        self.wall = time.perf_counter()
+        self._requested_at = cue.time if cue is not None else self.wall
+        return self.reason
+
+    def clear(self) -> None:
+        """A re-arm: no stop in force (its latency, once measured, stays)."""
+        self.reason, self.kind, self.tick = "", None, None
+
+    def written(self, written: Written) -> None:
+        """Bus-worker callback: the first stop-sequence write gives the stop latency."""
+        if self.tick is not None and self.latency_ticks is None and written.tick >= self.tick:
+            self.latency_ticks = (written.sent - self._requested_at) * self.rate_hz
