@@ -242,7 +242,7 @@ backend = "sim"
     assert hold["source"].startswith("conductor lost") and hold["accepted"]
     assert stop["source"].startswith("conductor lost") and stop["t"] > hold["t"]
     assert any(r.get("event") == "safe_state" for r in records), out
-    assert node.returncode in (3, 4), out
+    assert node.returncode == 4, out         # a protective stop, not an operator's
 
 
 def test_a_session_that_cannot_open_is_one_line(tmp_path):

@@ -5,7 +5,8 @@
 a show file it has itself, byte for byte) and refuses every later conductor. Then it performs exactly as
 `perform` does — the same runtime, soft start, gate and stop logic — with the conductor as its cue input:
 cues are validated by the show's rules like OSC cues, timed cues take effect at their show time, a stop at
-once. Without the conductor for LOST_AFTER_S the node holds; after `conductor_timeout` it stops by itself.
+once. Without the conductor for LOST_AFTER_S the node holds; after `conductor_timeout` it stops by itself, a
+protective stop (exit code 4).
 """
 
 from __future__ import annotations
@@ -26,6 +27,7 @@ from chaoperform.console.servos import number, servo_rows
 from chaoperform.errors import InputError
 from chaoperform.live.cues.base import Cue, CueBoard
 from chaoperform.live.cues.rules import CueRules, Refused, attractor_extent, rules_for
+from chaoperform.live.outcome import ExitCode, StopKind
 
 LOST_AFTER_S = 1.0        # no heartbeat for this long: the conductor is lost, hold
 STATUS_EVERY_S = 0.1      # status is published this often (10 Hz: the console's figure view), and on a change of phase
@@ -240,7 +242,7 @@ class ConductorLink:
 
     # --- the node's own threads --------------------------------------------------------------------
     def _watch(self) -> None:
-        """Hold when the conductor falls silent; stop when it stays silent for conductor_timeout."""
+        """Hold when the conductor falls silent; a protective stop when it stays silent for conductor_timeout."""
         while not self._stop.wait(WATCH_EVERY_S):
             silent = time.perf_counter() - self.heard
             if silent >= LOST_AFTER_S and not self.lost:
@@ -248,8 +250,8 @@ class ConductorLink:
                 self.board.post(Cue("hold", None, f"conductor lost ({silent:.1f} s silent)"))
             elif silent < LOST_AFTER_S:
                 self.lost = False
-            if silent >= self.timeout and not self.board.stop_requested:
-                self.board.post(Cue("stop", None, f"conductor lost for {silent:.1f} s"))
+            if silent >= self.timeout and not self.board.stop_requested:    # attach() came before start()
+                self.runtime.request_stop(StopKind.PROTECTIVE, f"conductor lost for {silent:.1f} s")
 
     def _report(self) -> None:
         phase = None
@@ -282,7 +284,7 @@ class ConductorLink:
             "temperature_max": max((s.temperature for s in states), default=None),
             "load_max": max((abs(s.load) for s in states), default=None),
             "fault": r.fault, "stop_reason": r.stop_reason,
-            "stop_kind": r.stop_kind.value if getattr(r, "stop_kind", None) is not None else None,
+            "stop_kind": r.stop_kind.value if r.stop_kind is not None else None,
             **self._console_fields(r, d),
         }
 
@@ -313,8 +315,6 @@ def run_node(name: str, *, listen: tuple[str, ...] = (), connect: tuple[str, ...
              zenoh_config: Path | None = None, show_key: str | None = None, hardware: Hardware = Hardware(),
              wait_s: float | None = None, log: Path | None = None, announce=print) -> int:
     """Wait for a part, perform it, return the exit code."""
-    from chaoperform.live.outcome import ExitCode
-
     session = open_session(config(listen=listen, connect=connect, file=zenoh_config), listen or connect)
     desk = PartDesk(name, show_key)
     offers = session.declare_queryable(f"chaoperform/*/node/{name}/part", desk.answer)
@@ -356,7 +356,6 @@ def _perform(session, offer: Offer, hardware: Hardware, log: Path | None) -> int
     from chaoperform.figure.definition import load_figure
     from chaoperform.live.driver import PieceDriver
     from chaoperform.live.lookahead import Lookahead
-    from chaoperform.live.outcome import ExitCode
     from chaoperform.live.piece import load_pieces
     from chaoperform.live.session import Session, run_session
 

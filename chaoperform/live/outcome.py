@@ -15,7 +15,7 @@ class ExitCode(IntEnum):
     INPUT = 2         # bad input: a file, a field or an option (one line naming it)
     STOPPED = 3       # stopped by the operator (key, OSC, MIDI cue) or by a signal (SIGINT, SIGTERM, SIGHUP)
     PROTECTIVE = 4    # protective stop (monitor, bus fault, software fault, log failure under on_error = "stop",
-    #                   a stop that did not reach the declared safe state) or a refusal to start
+    #                   conductor lost, a stop that did not reach the declared safe state) or a refusal to start
     INTERRUPTED = 130  # Ctrl-C before the show started
 
 
@@ -25,7 +25,7 @@ class StopKind(Enum):
     END = "end"                  # duration, end of replay
     OPERATOR = "operator"        # a stop cue (key, OSC, MIDI)
     SIGNAL = "signal"
-    PROTECTIVE = "protective"    # monitor, bus fault, software fault, log failure
+    PROTECTIVE = "protective"    # monitor, bus fault, software fault, log failure, conductor lost
 
     @property
     def exit_code(self) -> ExitCode:
@@ -43,8 +43,8 @@ Exit codes:
   0    the show ran to its duration (a replay: to its end)
   2    bad input (a file, a field or an option; one line names it)
   3    stopped by the operator (q key, /chaoperform/stop, MIDI) or a signal (SIGINT, SIGTERM, SIGHUP)
-  4    protective stop (monitor, bus fault, software fault, unwritable log with log_on_error = "stop", or a
-       servo whose torque-off could not be confirmed), or refused to start (bus not available, a servo
-       too far outside its limits)
+  4    protective stop (monitor, bus fault, software fault, unwritable log with log_on_error = "stop", a
+       node that lost its conductor, or a servo whose torque-off could not be confirmed), or refused to
+       start (bus not available, a servo too far outside its limits)
   130  Ctrl-C before the show started (nothing was moving)
 """
