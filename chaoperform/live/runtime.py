@@ -86,8 +86,10 @@ class Driver(Protocol):
 class Runtime:
     """Runs one show on one bus. `run()` blocks until the show has stopped and returns a Summary.
 
-    Displays read `phase`, `t`, `tick`, `fault`, `stop_reason`, `stop_kind`, `cue_log`, `keep` and the parts
-    (`pacer`, `worker`, `monitor`, `gate`, `driver`, `board`) from other threads; nothing else is public.
+    Displays (the terminal, the console, an ensemble node's status) read `phase`, `t`, `tick`, `fault`,
+    `stop_reason`, `stop_kind`, `cue_log`, `keep`, `final_state` and the parts (`pacer`, `worker`, `monitor`,
+    `gate`, `driver`, `board`, `log`) from other threads, and never write them; `request_stop` is the one way
+    in besides the cue board.
     """
 
     def __init__(self, figure, bus: Bus, driver: Driver, board: CueBoard, log: ShowLog,
