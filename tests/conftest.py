@@ -2,13 +2,16 @@
 
 from __future__ import annotations
 
+import os
 from pathlib import Path
 
 import pytest
 from hypothesis import HealthCheck, settings
 
-# A loaded 2-core machine makes any one example slow: no per-example deadline, no too-slow health check
-settings.register_profile("chaoperform", deadline=None, suppress_health_check=[HealthCheck.too_slow])
+# A loaded 2-core machine makes any one example slow: no per-example deadline, no too-slow health check.
+# Under CI the examples are derived from each test's name (the same every run); locally they vary.
+settings.register_profile("chaoperform", deadline=None, suppress_health_check=[HealthCheck.too_slow],
+                          derandomize=bool(os.environ.get("CI")))
 settings.load_profile("chaoperform")
 
 REPO = Path(__file__).resolve().parents[1]

@@ -478,7 +478,7 @@ def _groups(path: Path, data: dict[str, Any], servos: list[Servo], axes: np.ndar
             raise InputError(path, f"{where}.servos", "expected a list of 1 to 3 servo names (chain order)")
         idx = []
         for name in names:
-            if name not in by_name:
+            if not isinstance(name, str) or name not in by_name:
                 raise InputError(path, f"{where}.servos", f"unknown servo {name!r}")
             if by_name[name] in owner:
                 raise InputError(path, f"{where}.servos", f"servo {name!r} is already in group[{owner[by_name[name]]}]")
