@@ -121,6 +121,22 @@ def calibration_path(figure_file: Path) -> Path:
     return figure_file.with_name(name)
 
 
+def peek(found: Found) -> dict | None:
+    """A listed file's TOML, unvalidated (None when it cannot be read): enough to describe it in a listing."""
+    import tomllib
+
+    try:
+        return tomllib.loads(found.path.read_text(encoding="utf-8"))
+    except (OSError, UnicodeDecodeError, tomllib.TOMLDecodeError):
+        return None
+
+
+def table(data: dict, key: str) -> dict:
+    """data[key] when it is a table, else {} (a listing never fails on a bad file)."""
+    value = data.get(key)
+    return value if isinstance(value, dict) else {}
+
+
 def print_listing(kind: Kind, describe: Callable[[Found], str]) -> int:
     """Print each name a lookup of this kind reaches, where it was found and `describe(found)`; returns 0."""
     rows = available(kind)

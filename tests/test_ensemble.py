@@ -258,3 +258,11 @@ def test_a_session_that_cannot_open_is_one_line(tmp_path):
                                   timeout=120)
             assert proc.returncode == 2, proc.stderr
             assert len(proc.stderr.strip().splitlines()) == 1 and "Traceback" not in proc.stderr
+
+
+def test_shows_lists_the_trio_as_an_ensemble(capsys):
+    from chaoperform.cli import main
+
+    assert main(["shows"]) == 0
+    line = next(line for line in capsys.readouterr().out.splitlines() if line.startswith("trio "))
+    assert "ensemble of 3 figures" in line

@@ -10,19 +10,16 @@ Example:
 from __future__ import annotations
 
 import argparse
-import tomllib
 
-from chaoperform.resources import Found, Kind, print_listing
+from chaoperform.resources import Found, Kind, peek, print_listing, table
 
 
 def describe(found: Found) -> str:
     """The figure's own description and bus, read from its TOML (no model is compiled)."""
-    try:
-        data = tomllib.loads(found.path.read_text(encoding="utf-8"))
-    except (OSError, UnicodeDecodeError, tomllib.TOMLDecodeError):
+    data = peek(found)
+    if data is None:
         return "(unreadable)"
-    bus = data.get("bus", {}) if isinstance(data.get("bus"), dict) else {}
-    return f"{len(data.get('servo', []))} servos, {bus.get('kind', '?')}: {data.get('description', '')}"
+    return f"{len(data.get('servo', []))} servos, {table(data, 'bus').get('kind', '?')}: {data.get('description', '')}"
 
 
 def configure(parser: argparse.ArgumentParser) -> None:

@@ -9,19 +9,20 @@ Example:
 from __future__ import annotations
 
 import argparse
-import tomllib
 
-from chaoperform.resources import Found, Kind, print_listing
+from chaoperform.resources import Found, Kind, peek, print_listing, table
 
 
 def describe(found: Found) -> str:
-    """The show's title and figure, read from its TOML (the show is not validated here)."""
-    try:
-        data = tomllib.loads(found.path.read_text(encoding="utf-8"))
-    except (OSError, UnicodeDecodeError, tomllib.TOMLDecodeError):
+    """The show's title and figure (or figures, for an ensemble), read from its TOML (not validated here)."""
+    data = peek(found)
+    if data is None:
         return "(unreadable)"
-    show = data.get("show", {}) if isinstance(data.get("show"), dict) else {}
-    return f"{show.get('title', found.name)} (figure {show.get('figure', 'marionette')})"
+    title = table(data, "show").get("title", found.name)
+    figures = data.get("figure")
+    if isinstance(figures, list):
+        return f"{title} (ensemble of {len(figures)} figures)"
+    return f"{title} (figure {table(data, 'show').get('figure', 'marionette')})"
 
 
 def configure(parser: argparse.ArgumentParser) -> None:
