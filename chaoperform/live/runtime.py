@@ -104,7 +104,7 @@ class Runtime:
         self.monitor = Monitor(figure, settings.thresholds)
         self.stops = Stops(board, rearm_window=settings.rearm_window, rate_hz=settings.rate_hz)
         self.worker = BusWorker(bus, figure, settings.state_every, settings.stale_timeout,
-                                on_written=self.stops.written)
+                                on_written=self.stops.written, rate_hz=settings.rate_hz)
         self.pacer = Pacer(settings.rate_hz, settings.spin_us)
         self.desk = CueDesk(board, log)
         self.supervisor = Supervisor(self.worker, self.monitor, log, board, self.stops, settings, self._event,
