@@ -266,3 +266,18 @@ def test_shows_lists_the_trio_as_an_ensemble(capsys):
     assert main(["shows"]) == 0
     line = next(line for line in capsys.readouterr().out.splitlines() if line.startswith("trio "))
     assert "ensemble of 3 figures" in line
+
+
+@pytest.mark.parametrize("code", ["4", 7, True, [0], None])
+def test_a_node_status_with_a_bad_exit_code_counts_as_protective(code):
+    from types import SimpleNamespace
+
+    from chaoperform.ensemble.conductor import Conductor
+    from chaoperform.live.outcome import ExitCode
+
+    conductor = Conductor(load_ensemble(TRIO))
+    for part in conductor.ensemble.parts.values():
+        value = code if part.name == "canon" else 0
+        payload = SimpleNamespace(to_bytes=lambda v=value: encode({"final": True, "exit_code": v}))
+        conductor._on_status(SimpleNamespace(key_expr=f"chaoperform/trio/status/{part.node}", payload=payload))
+    assert conductor._outcome() == ExitCode.PROTECTIVE

@@ -311,7 +311,7 @@ class Conductor:
             return ExitCode.PROTECTIVE
         if any(c is None for c in codes):
             return ExitCode.PROTECTIVE
-        return ExitCode(max(int(c) for c in codes))      # the worst: protective (4) > stopped (3) > end (0)
+        return ExitCode(max(codes))      # the worst: protective (4) > stopped (3) > end (0)
 
     # --- Zenoh callbacks ---------------------------------------------------------------------------
     def _on_status(self, sample) -> None:
@@ -323,6 +323,9 @@ class Conductor:
             data = decode(sample.payload.to_bytes())
         except ValueError:
             return
+        code = data.get("exit_code")
+        if code is not None and (type(code) is not int or code not in set(ExitCode)):
+            data["exit_code"] = None          # not an exit code: the outcome counts it as unknown (protective)
         view = self.nodes[name]
         view.status = data
         if data.get("final"):
