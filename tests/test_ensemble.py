@@ -281,3 +281,11 @@ def test_a_node_status_with_a_bad_exit_code_counts_as_protective(code):
         payload = SimpleNamespace(to_bytes=lambda v=value: encode({"final": True, "exit_code": v}))
         conductor._on_status(SimpleNamespace(key_expr=f"chaoperform/trio/status/{part.node}", payload=payload))
     assert conductor._outcome() == ExitCode.PROTECTIVE
+
+
+def test_an_offer_cannot_make_a_node_read_another_file():
+    ensemble = load_ensemble(TRIO)
+    data = json.loads(offer(ensemble, "lead"))
+    data["show"], data["name"] = "/etc/passwd", "../../etc/passwd"
+    with pytest.raises(ValueError, match="no such show on this node"):
+        PartDesk("lead").check("chaoperform/trio/node/lead/part", encode(data))

@@ -111,13 +111,16 @@ class PartDesk:
 
 
 def _local_show(data: dict[str, Any]) -> Ensemble:
-    tried = [str(data["show"]), str(data["name"])]
+    """This node's copy of the offered show: by the conductor's path, else by its file name. Only show files
+    (names or paths ending in .toml) are read: an offer cannot make the node open anything else."""
+    tried = [v for v in (data["show"], data["name"]) if isinstance(v, str) and 0 < len(v) <= 4096
+             and ("/" not in v and "\\" not in v or v.endswith(".toml"))]
     for candidate in tried:
         try:
             return load_ensemble(candidate)
         except InputError:
             continue
-    raise ValueError(f"no show {tried[-1]!r} on this node (tried {', '.join(tried)})")
+    raise ValueError(f"no such show on this node (tried {', '.join(map(repr, tried)) or 'nothing readable'})")
 
 
 class ConductorLink:
