@@ -3,7 +3,7 @@
 from __future__ import annotations
 
 import numpy as np
-from hypothesis import given, settings
+from hypothesis import example, given, settings
 from hypothesis import strategies as st
 from hypothesis.extra.numpy import arrays
 from scipy.spatial import cKDTree
@@ -31,6 +31,7 @@ def clouds(draw, elements: st.SearchStrategy) -> tuple[np.ndarray, np.ndarray]:
 
 @settings(max_examples=150, deadline=None)
 @given(clouds(st.floats(-1e3, 1e3, allow_nan=False, width=64)))
+@example((np.array([[5e-324], [0.0]]), np.array([[0.0]])))     # a subnormal extent (its half underflows)
 def test_random_clouds_match_kdtree(cloud):
     _same_as_kdtree(*cloud)
 

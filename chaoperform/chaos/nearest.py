@@ -172,7 +172,9 @@ def _runs(ids: np.ndarray) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
 def _cube_side(offsets: np.ndarray) -> float:
     """A cube side giving about PER_CUBE generators per occupied cube: halved from the extent until finer
     cubes would hold fewer. ``offsets``: generators minus their minimum, (N, d)."""
-    extent = float(offsets.max()) or 1.0
+    extent = float(offsets.max())
+    if not extent > 1e-300:     # one point, or a cloud so small its half-extent underflows: one cube
+        return 1.0
     w = extent
     while w > extent * 1e-4:  # finer grids would not fit int64 indices in 4-D
         coords = np.floor(offsets / (w / 2)).astype(np.int64)
